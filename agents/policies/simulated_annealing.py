@@ -1,0 +1,28 @@
+"""Simulated annealing: Metropolis acceptance of a random action against the greedy one."""
+
+import math
+
+from agents.policies.base import Policy
+from model.jit import rule
+from model.rules import N_ACTIONS, greedy_action, random_index, temperature
+
+
+class SimulatedAnnealing(Policy):
+    """Simulated annealing (SA, Guo et al. 2004), paper eqs. (6)-(8).
+
+    Draw a random action a_r; take it if xi <= exp((Q(s,a_r) - Q(s,a_g)) / T), else the greedy
+    a_g. T follows eq. (6) as for Boltzmann, from Tmax = 500.
+    """
+
+    NAME = "simulated-annealing"
+    PARAMS = ("t_max", "decay")
+
+    @staticmethod
+    @rule
+    def choose(q, x, z, g, table, memory, params, t, obstacle, home, puck, occupant, rng):
+        trial = random_index(N_ACTIONS, rng)
+        best = greedy_action(q[x, z, g], rng)
+        temp = temperature(params[0], params[1], t)
+        if rng.random() <= math.exp((q[x, z, g, trial] - q[x, z, g, best]) / temp):
+            return trial
+        return best

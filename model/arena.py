@@ -1,0 +1,215 @@
+"""Arenas: the grid, its obstacles, home region, puck cells and start cells.
+
+An arena is read from a small text map (``data/maps/*.txt``), one character a cell, the first
+line the northern edge::
+
+    #  wall or obstacle box        H  home region
+    P  a puck's cell               R  a robot's start cell, inside home
+    .  free floor
+
+Lines starting with ``;`` are comments. The arena's outer edge is a wall whether or not the map
+draws one. ``Arena.open_field`` builds large arenas in code (used to scale to 1,000 robots).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+MAPS_DIR = Path(__file__).resolve().parent.parent / "data" / "maps"
+LEGEND = {"#": "obstacle", "H": "home", "P": "puck", "R": "start", ".": "floor"}
+
+
+@dataclass(frozen=True, eq=False)
+class Arena:
+    """A parsed arena. Arrays are indexed ``[x, z]``; cells lists are ``(k, 2)`` int arrays."""
+
+    name: str
+    obstacle: np.ndarray
+    home: np.ndarray
+    puck_cells: np.ndarray
+    start_cells: np.ndarray
+    text: str = field(repr=False, default="")
+
+    @property
+    def width(self) -> int:
+        return self.obstacle.shape[0]
+
+    @property
+    def height(self) -> int:
+        return self.obstacle.shape[1]
+
+    @property
+    def free_cells(self) -> int:
+        return int(np.count_nonzero(~self.obstacle))
+
+    @property
+    def n_states(self) -> int:
+        """States a robot can occupy: free cells with G = 0, free cells outside home with G = 1."""
+        return self.free_cells + int(np.count_nonzero(~self.obstacle & ~self.home))
+
+    def floor_cells(self) -> np.ndarray:
+        """Free cells outside home, in reading order: where pucks may lie."""
+        return _cells(~self.obstacle & ~self.home)
+
+    # --- building ---------------------------------------------------------------------------
+
+    @classmethod
+    def from_text(cls, text: str, name: str = "map") -> Arena:
+        """Parse a map; a malformed one raises ``ValueError`` naming the problem."""
+        rows = [
+            line.rstrip("\r\n")
+            for line in text.splitlines()
+            if line.strip() and not line.lstrip().startswith(";")
+        ]
+        if not rows:
+            raise ValueError(f"map {name!r} is empty")
+        width = len(rows[0])
+        for k, row in enumerate(rows):
+            if len(row) != width:
+                raise ValueError(
+                    f"map {name!r}: row {k + 1} has {len(row)} cells, the first row has {width}"
+                )
+            for col, ch in enumerate(row):
+                if ch not in LEGEND:
+                    raise ValueError(
+                        f"map {name!r}: unknown character {ch!r} at row {k + 1}, column "
+                        f"{col + 1} (allowed: {' '.join(LEGEND)})"
+                    )
+        # Row 0 is the northern edge, i.e. the largest z.
+        grid = np.array([list(row) for row in reversed(rows)]).T
+        home = (grid == "H") | (grid == "R")
+        if not home.any():
+            raise ValueError(f"map {name!r} has no home region (mark it with H)")
+        obstacle = grid == "#"
+        if not (~obstacle & ~home).any():
+            raise ValueError(f"map {name!r} has no free floor outside home")
+        return cls(
+            name=name,
+            obstacle=obstacle,
+            home=home,
+            puck_cells=_cells(grid == "P"),
+            start_cells=_cells(grid == "R"),
+            text=text,
+        )
+
+    @classmethod
+    def load(cls, spec: str) -> Arena:
+        """A map by name (``default``, or any ``data/maps/NAME.txt``) or by file path."""
+        path = Path(spec)
+        if not path.suffix and not path.exists():
+            path = MAPS_DIR / f"{spec}.txt"
+        if not path.is_file():
+            known = ", ".join(sorted(p.stem for p in MAPS_DIR.glob("*.txt")))
+            raise ValueError(f"map {spec!r} not found (known maps: {known}; or give a file path)")
+        try:
+            text = path.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as err:
+            raise ValueError(f"map {spec!r} cannot be read: {err}") from None
+        return cls.from_text(text, name=path.stem if path.parent == MAPS_DIR else str(path))
+
+    @classmethod
+    def open_field(
+        cls, width: int, height: int, home: int = 2, pucks: int = 10, obstacles: int = 0
+    ) -> Arena:
+        """An open arena with a central ``home`` x ``home`` nest and evenly spread pucks and boxes.
+
+        Deterministic, so that it needs no seed. Robots start in home, then on the nearest floor.
+        """
+        if width < 3 or height < 3 or home < 1 or home > min(width, height) - 2:
+            raise ValueError(f"open_field {width}x{height} cannot hold a {home}x{home} home")
+        grid = np.full((width, height), ".")
+        x0, z0 = (width - home) // 2, (height - home) // 2
+        grid[x0 : x0 + home, z0 : z0 + home] = "H"
+        floor = _cells(grid == ".")
+        if pucks + obstacles > len(floor):
+            raise ValueError(f"open_field {width}x{height}: too many pucks and obstacles")
+        # Spread over the floor with a fixed stride, a golden-ratio walk through reading order.
+        picks = _spread(len(floor), pucks + obstacles)
+        for k, idx in enumerate(picks):
+            x, z = floor[idx]
+            grid[x, z] = "#" if k < obstacles else "P"
+        rows = ["".join(grid[:, z]) for z in range(height - 1, -1, -1)]
+        return cls.from_text("\n".join(rows) + "\n", name=f"open-{width}x{height}")
+
+    # --- layout for a scenario --------------------------------------------------------------
+
+    def starts(self, robots: int, pucks: np.ndarray | None = None) -> np.ndarray:
+        """Start cells for ``robots``: the map's R cells, then home, then floor nearest home.
+
+        Cells in ``pucks`` (and the map's own P cells) are left free.
+        """
+        if robots > self.free_cells:
+            raise ValueError(
+                f"robots = {robots} do not fit: map {self.name!r} has {self.free_cells} free cells"
+            )
+        chosen = [tuple(c) for c in self.start_cells[:robots]]
+        if len(chosen) < robots:
+            taken = set(chosen) | {tuple(c) for c in self.puck_cells}
+            taken |= {tuple(c) for c in (pucks if pucks is not None else [])}
+            centre = _cells(self.home).mean(axis=0)
+            free = _cells(~self.obstacle)
+            dist = ((free - centre) ** 2).sum(axis=1) - 1e6 * self.home[free[:, 0], free[:, 1]]
+            for idx in np.argsort(dist, kind="stable"):
+                cell = tuple(free[idx])
+                if cell not in taken:
+                    chosen.append(cell)
+                    taken.add(cell)
+                    if len(chosen) == robots:
+                        break
+            else:
+                raise ValueError(f"robots = {robots} do not fit beside the pucks on {self.name!r}")
+        return np.array(chosen, dtype=np.int64).reshape(robots, 2)
+
+    def fixed_pucks(self, pucks: int) -> np.ndarray:
+        """Puck cells for ``pucks``: the map's P cells, then floor spread evenly."""
+        floor = self.floor_cells()
+        if pucks > len(floor):
+            raise ValueError(
+                f"pucks = {pucks} do not fit: map {self.name!r} has {len(floor)} free cells "
+                "outside home"
+            )
+        cells = [tuple(c) for c in self.puck_cells[:pucks]]
+        if len(cells) < pucks:
+            taken = set(cells) | {tuple(c) for c in self.start_cells}
+            spare = [tuple(c) for c in floor if tuple(c) not in taken]
+            cells += [spare[k] for k in _spread(len(spare), pucks - len(cells))]
+        return np.array(cells, dtype=np.int64).reshape(pucks, 2)
+
+    def render(self) -> str:
+        """The arena as map text (walls, home, puck cells and start cells)."""
+        grid = np.full(self.obstacle.shape, ".")
+        grid[self.home] = "H"
+        grid[self.obstacle] = "#"
+        for x, z in self.puck_cells:
+            grid[x, z] = "P"
+        for x, z in self.start_cells:
+            grid[x, z] = "R"
+        return "\n".join("".join(grid[:, z]) for z in range(self.height - 1, -1, -1)) + "\n"
+
+
+def _cells(mask: np.ndarray) -> np.ndarray:
+    """Coordinates of the True cells of an ``[x, z]`` mask, in map reading order."""
+    xs, zs = np.nonzero(mask)
+    order = np.lexsort((xs, -zs))
+    return np.stack([xs[order], zs[order]], axis=1).astype(np.int64)
+
+
+def _spread(n: int, k: int) -> list[int]:
+    """``k`` distinct indices in ``range(n)``, spread evenly and without a random draw."""
+    if k > n:
+        raise ValueError(f"cannot pick {k} of {n}")
+    picked: list[int] = []
+    seen: set[int] = set()
+    phi = (5**0.5 - 1) / 2
+    j = 0
+    while len(picked) < k:
+        idx = int(((j * phi) % 1.0) * n)
+        j += 1
+        while idx in seen:
+            idx = (idx + 1) % n
+        seen.add(idx)
+        picked.append(idx)
+    return picked
