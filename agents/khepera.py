@@ -5,6 +5,7 @@ from __future__ import annotations
 from enum import IntEnum
 from typing import TYPE_CHECKING
 
+import numpy as np
 from mesa.discrete_space import CellAgent
 
 from model import rules
@@ -53,6 +54,14 @@ class Khepera(CellAgent):
         self.mode = Mode.SEARCHING
         self.carrying = False
         self.model.policy.start_run(self.memory, self.model.policy_params)
+
+    def max_q(self, g: int) -> np.ndarray:
+        """max_a Q((x, z, g), a) over the arena, indexed ``[x, z]``."""
+        return self.q[:, :, g, :].max(axis=-1)
+
+    def listed_states(self) -> list[tuple[int, int, int]]:
+        """What the policy keeps in memory: FIFO-list's tabu list, else empty."""
+        return self.model.policy.listed_states(self.memory)
 
     def step(self) -> None:
         """Sense, decide, move and learn: one call of the compiled step rule."""

@@ -180,6 +180,12 @@ class ForagingModel(mesa.Model):
         frame = self.datacollector.get_table_dataframe("runs")
         return frame.astype({"run": int, "steps": int, "pucks_home": int, "collisions": int})
 
+    def finish_run(self) -> None:
+        """Step to the end of the current run (the app's "skip to end of run")."""
+        run = self.run
+        while self.running and self.run == run:
+            self.step()
+
     def run_set(self) -> pd.DataFrame:
         """Step to the end of the set and return the per-run table."""
         while self.running:

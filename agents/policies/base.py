@@ -68,6 +68,11 @@ class Policy:
         return 1
 
     @classmethod
+    def listed_states(cls, memory: np.ndarray) -> list[tuple[int, int, int]]:
+        """States (x, z, G) the policy currently keeps in memory (FIFO-list's tabu list)."""
+        return []
+
+    @classmethod
     def new_state(
         cls, scenario: ForagingScenario, width: int, height: int, robots: int | None = None
     ) -> tuple[np.ndarray, np.ndarray]:

@@ -50,6 +50,14 @@ class FifoList(Policy):
     def memory_size(cls, scenario):
         return SLOTS + 3 * scenario.n_max
 
+    @classmethod
+    def listed_states(cls, memory):
+        """The tabu list, newest first: the last N_t states pushed."""
+        capacity = (len(memory) - SLOTS) // 3
+        span = min(int(memory[SIZE]), int(memory[COUNT]))
+        slots = [(int(memory[HEAD]) - 1 - k) % capacity for k in range(span)]
+        return [tuple(int(v) for v in memory[SLOTS + 3 * s : SLOTS + 3 * s + 3]) for s in slots]
+
     @staticmethod
     @rule
     def start_run(memory, params):
