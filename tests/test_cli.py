@@ -1,0 +1,122 @@
+"""The forage command: outputs, provenance, and one clear line (exit 2) for bad input."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from model.cli import main
+from model.results import RUN_COLUMNS
+
+FORAGE = [sys.executable, "-m", "model.cli"]
+
+
+def test_run_writes_the_per_run_csv_and_provenance(tmp_path, capsys):
+    out = tmp_path / "run"
+    code = main(["run", "--policy", "greedy", "--runs", "3", "--steps", "400", "--seed", "9",
+                 "--param", "epsilon=0.1", "--out", str(out)])  # fmt: skip
+    assert code == 0
+    runs = pd.read_csv(out / "runs.csv")
+    assert tuple(runs.columns) == RUN_COLUMNS
+    assert runs["run"].tolist() == [1, 2, 3]
+    assert (runs["policy"] == "greedy").all() and (runs["seed"] == 9).all()
+    assert (runs["epsilon"] == 0.1).all() and (runs["steps_per_run"] == 400).all()
+    meta = json.loads((out / "provenance.json").read_text())
+    assert meta["seed"] == 9 and meta["parameters"]["epsilon"] == 0.1
+    assert meta["swarm_forage_version"]
+
+
+def test_run_on_either_engine_gives_the_same_numbers(tmp_path):
+    for engine in ("kernel", "mesa"):
+        assert main(["run", "--policy", "adaptive-pursuit", "--runs", "2", "--steps", "300",
+                     "--engine", engine, "--out", str(tmp_path / engine)]) == 0  # fmt: skip
+    metrics = ["steps", "pucks_home", "collisions", "exploration", "reward"]
+    kernel = pd.read_csv(tmp_path / "kernel" / "runs.csv")[metrics]
+    mesa = pd.read_csv(tmp_path / "mesa" / "runs.csv")[metrics]
+    pd.testing.assert_frame_equal(kernel, mesa)
+
+
+def test_reproduce_writes_the_table_and_pictures(tmp_path):
+    out = tmp_path / "rep"
+    code = main(["reproduce", "--sets", "2", "--runs", "3", "--steps", "300", "--workers", "1",
+                 "--policies", "greedy", "fifo-list", "--out", str(out)])  # fmt: skip
+    assert code == 0
+    for name in ("runs.csv", "table1.csv", "table1.md", "table1.png", "learning_curves.png"):
+        assert (out / name).stat().st_size > 0, name
+    runs = pd.read_csv(out / "runs.csv")
+    assert len(runs) == 2 * 2 * 3
+    assert runs.groupby("policy")["seed"].nunique().tolist() == [2, 2]
+    table = pd.read_csv(out / "table1.csv")
+    assert table["policy"].tolist() == ["greedy", "fifo-list"]
+    assert table.loc[0, "paper_pucks_home"] == pytest.approx(5.92)
+    greedy = runs[runs.policy == "greedy"]
+    assert table.loc[0, "pucks_home_mean"] == pytest.approx(greedy["pucks_home"].mean())
+    assert "| fifo-list |" in (out / "table1.md").read_text()
+
+
+def test_reproduce_does_not_depend_on_the_number_of_workers(tmp_path):
+    args = ["reproduce", "--sets", "3", "--runs", "2", "--steps", "200", "--policies", "rmax"]
+    assert main([*args, "--workers", "1", "--out", str(tmp_path / "one")]) == 0
+    assert main([*args, "--workers", "2", "--out", str(tmp_path / "two")]) == 0
+    one = pd.read_csv(tmp_path / "one" / "runs.csv")
+    two = pd.read_csv(tmp_path / "two" / "runs.csv")
+    pd.testing.assert_frame_equal(one, two)
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["run", "--policy", "nope"], "unknown policy 'nope'"),
+        (["run", "--runs", "0"], "runs = 0"),
+        (["run", "--param", "epsilon=2"], "epsilon = 2.0"),
+        (["run", "--param", "colour=red"], "unknown parameter 'colour'"),
+        (["run", "--param", "epsilon"], "not of the form key=value"),
+        (["run", "--map", "atlantis"], "map 'atlantis' not found"),
+        (["run", "--runs", "many"], "invalid int value"),
+        (["reproduce", "--policies", "greedy,nope"], "unknown policy 'nope'"),
+        (["reproduce", "--sets", "0"], "--sets 0"),
+    ],
+)
+def test_bad_input_gets_one_line_and_exit_code_2(args, message, tmp_path, capsys):
+    try:
+        code = main([*args, "--out", str(tmp_path / "x")])
+    except SystemExit as exit_:  # argparse's own checks
+        code = exit_.code
+    err = capsys.readouterr().err
+    assert code == 2
+    assert message in err
+    assert len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "x" / "runs.csv").exists()
+
+
+def test_unwritable_out_is_refused_before_any_work(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    result = subprocess.run(
+        [*FORAGE, "run", "--runs", "1", "--steps", "10", "--out", str(blocker)],
+        capture_output=True, text=True, check=False,
+    )  # fmt: skip
+    assert result.returncode == 2
+    assert result.stderr.strip() == f"forage run: error: --out {blocker} is a file, not a folder"
+    if os.geteuid() != 0:  # root can write anywhere; a read-only folder only stops others
+        locked = tmp_path / "locked"
+        locked.mkdir(mode=0o500)
+        result = subprocess.run([*FORAGE, "run", "--out", str(locked / "sub")],
+                                capture_output=True, text=True, check=False)  # fmt: skip
+        assert result.returncode == 2 and "cannot write" in result.stderr
+    result = subprocess.run([*FORAGE, "run", "--out", "/proc/forage"],
+                            capture_output=True, text=True, check=False)  # fmt: skip
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert result.stderr.startswith("forage run: error: cannot write to --out /proc/forage")
+
+
+def test_module_entry_point_exists():
+    assert Path(sys.executable).exists()
+    result = subprocess.run([*FORAGE, "--help"], capture_output=True, text=True, check=False)
+    assert result.returncode == 0 and "reproduce" in result.stdout

@@ -1,0 +1,202 @@
+"""The Mesa model: run and set protocol, invariants, determinism, batch_run, bad input."""
+
+from __future__ import annotations
+
+import mesa
+import numpy as np
+import pytest
+
+from agents.khepera import Mode
+from agents.policies import PAPER_POLICIES
+from model import ForagingModel, rules
+from model.arena import Arena
+
+# One puck beside home, reachable: a random walker brings it home well within the limit.
+NEAR_MAP = """
+.....
+.PRH.
+.....
+"""
+# The puck is walled off: no run can end before its step limit.
+WALLED_MAP = """
+P#...
+##RH.
+.....
+"""
+
+
+def write_map(tmp_path, text: str) -> str:
+    path = tmp_path / "tiny.txt"
+    path.write_text(text)
+    return str(path)
+
+
+def test_a_run_ends_when_every_puck_is_home(tmp_path):
+    model = ForagingModel(policy="random", map=write_map(tmp_path, NEAR_MAP), robots=1,
+                          pucks=1, runs=5, steps_per_run=5000, rng=1)  # fmt: skip
+    frame = model.run_set()
+    assert list(frame["run"]) == [1, 2, 3, 4, 5]
+    assert (frame["pucks_home"] == 1).all()
+    assert (frame["steps"] < 5000).all()
+    assert not model.running
+
+
+def test_a_run_ends_at_the_step_limit(tmp_path):
+    model = ForagingModel(policy="random", map=write_map(tmp_path, WALLED_MAP), robots=1,
+                          pucks=1, runs=3, steps_per_run=250, rng=1)  # fmt: skip
+    frame = model.run_set()
+    assert list(frame["steps"]) == [250, 250, 250]
+    assert (frame["pucks_home"] == 0).all()
+    assert model.steps == 750
+
+
+def test_q_tables_survive_into_the_next_run_and_the_arena_resets():
+    one = ForagingModel(policy="epsilon-greedy", runs=1, steps_per_run=300, rng=5)
+    one.run_set()
+    two = ForagingModel(policy="epsilon-greedy", runs=2, steps_per_run=300, rng=5)
+    while two.run == 1:
+        two.step()
+    assert two.run_step == 0
+    assert np.array_equal(two.q, one.q) and np.abs(two.q).sum() > 0
+    assert int(two.puck.sum()) == two.scenario.pucks
+    assert two.pucks_home == 0 and two.collisions == 0
+    for robot, start in zip(two.robots, two.where.starts, strict=True):
+        assert robot.cell.coordinate == tuple(start)
+        assert robot.mode is Mode.SEARCHING and not robot.carrying
+    assert int(two.visited.sum()) == two.scenario.robots
+    assert two.runs_frame()["run"].tolist() == [1]
+
+
+def test_a_new_set_starts_from_fresh_q_tables():
+    model = ForagingModel(policy="greedy", runs=1, steps_per_run=200, rng=5)
+    model.run_set()
+    assert np.abs(model.q).sum() > 0
+    assert not ForagingModel(policy="greedy", rng=5).q.any()
+    assert (ForagingModel(policy="rmax", rng=5).q == 100.0).all()
+
+
+@pytest.mark.parametrize("policy", PAPER_POLICIES)
+@pytest.mark.parametrize(
+    "setting",
+    [{}, {"map": "second", "robots": 9, "pucks": 12, "puck_placement": "random"}],
+    ids=["default", "second-crowded-random"],
+)
+def test_invariants_over_many_steps(policy, setting):
+    model = ForagingModel(policy=policy, runs=3, steps_per_run=400, rng=11, **setting)
+    total = model.scenario.pucks
+    while model.running:
+        model.step()
+        carried = sum(r.carrying for r in model.robots)
+        assert int(model.puck.sum()) + carried + model.pucks_home == total
+        cells = [r.cell.coordinate for r in model.robots]
+        assert len(set(cells)) == len(cells)
+        assert not any(model.obstacle[c] for c in cells)
+        assert [tuple(p) for p in model.positions] == cells
+        assert all(model.occupant[c] == r.index for c, r in zip(cells, model.robots, strict=True))
+        assert int((model.occupant >= 0).sum()) == len(cells)
+        assert 0.0 <= model.exploration <= 1.0
+        for robot in model.robots:
+            assert robot.carrying == (robot.mode in (Mode.GRABBING, Mode.HOMING))
+    assert np.isfinite(model.q).all()
+    frame = model.runs_frame()
+    assert frame["exploration"].between(0, 1).all()
+    assert frame["cumulative_exploration"].is_monotonic_increasing
+
+
+def test_same_seed_same_runs_different_seed_different_runs():
+    def play(seed):
+        model = ForagingModel(policy="boltzmann", runs=3, steps_per_run=800, rng=seed)
+        return model.run_set(), model.q
+
+    a, qa = play(21)
+    b, qb = play(21)
+    c, qc = play(22)
+    assert a.equals(b) and np.array_equal(qa, qb)
+    assert not a.equals(c) and not np.array_equal(qa, qc)
+
+
+def test_datacollector_gathers_every_step():
+    model = ForagingModel(policy="fifo-list", runs=2, steps_per_run=150, rng=2)
+    model.run_set()
+    steps = model.datacollector.get_model_vars_dataframe()
+    assert list(steps.columns) == ["run", "run_step", "pucks_home", "collisions", "exploration"]
+    assert len(steps) == 1 + int(model.runs_frame()["steps"].sum())
+    assert steps["run"].iloc[-1] == 2 and steps["run_step"].iloc[-1] == 150
+
+
+def test_batch_run_works_on_the_model_as_it_is():
+    results = mesa.batch_run(
+        ForagingModel,
+        parameters={"policy": ["greedy", "fifo-list"], "runs": 2, "steps_per_run": 100},
+        rng=[1, 2],
+        number_processes=2,
+        max_steps=1000,
+        display_progress=False,
+    )
+    assert len(results) == 4
+    assert {(r["policy"], r["rng"]) for r in results} == {
+        (p, s) for p in ("greedy", "fifo-list") for s in (1, 2)
+    }
+    for row in results:
+        assert {"pucks_home", "collisions", "exploration", "run"} <= set(row)
+        assert row["run"] == 2 and 0 <= row["exploration"] <= 1
+        assert row["Step"] == 200  # 2 runs x 100 steps, then running turned False
+
+
+@pytest.mark.parametrize(
+    ("params", "message"),
+    [
+        ({"policy": "nope"}, "unknown policy 'nope'"),
+        ({"robots": 0}, "robots = 0"),
+        ({"runs": -1}, "runs = -1"),
+        ({"steps_per_run": 0}, "steps_per_run = 0"),
+        ({"pucks": 0}, "pucks = 0"),
+        ({"pucks": 1000}, "pucks = 1000 do not fit"),
+        ({"robots": 500}, "robots = 500 do not fit"),
+        ({"epsilon": 1.5}, "epsilon = 1.5"),
+        ({"epsilon": "lots"}, "epsilon = 'lots' is not a valid float"),
+        ({"alpha": 0.0}, "alpha = 0.0"),
+        ({"gamma": 1.0}, "gamma = 1.0"),
+        ({"n0": 20}, "n0 = 20 must lie in"),
+        ({"flux": 3}, "unknown parameter 'flux'"),
+        ({"map": "atlantis"}, "map 'atlantis' not found"),
+    ],
+)
+def test_bad_parameters_raise_one_clear_value_error(params, message):
+    with pytest.raises(ValueError, match=message.replace("(", r"\(")) as err:
+        ForagingModel(**params)
+    assert "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("....\n.P..\n....\n", "has no home region"),
+        ("..H.\n.PX.\n", "unknown character 'X' at row 2, column 3"),
+        ("..H.\n.P.\n", "row 2 has 3 cells"),
+        ("", "is empty"),
+    ],
+)
+def test_malformed_maps_are_refused(text, message):
+    with pytest.raises(ValueError, match=message):
+        Arena.from_text(text, name="bad")
+
+
+def test_maps_parse_with_north_up():
+    arena = Arena.load("default")
+    assert (arena.width, arena.height) == (20, 20)
+    assert int(arena.obstacle.sum()) == 5 and int(arena.home.sum()) == 4
+    assert len(arena.puck_cells) == 10 and len(arena.start_cells) == 3
+    assert arena.home[9, 10] and arena.home[10, 9]  # the central 2 x 2
+    tiny = Arena.from_text("P..\n..H\n")
+    assert tiny.home[2, 0] and tuple(tiny.puck_cells[0]) == (0, 1)
+    assert Arena.from_text(arena.render()).render() == arena.render()
+
+
+def test_open_field_scales_and_places_every_robot():
+    arena = Arena.open_field(100, 100, home=4, pucks=500, obstacles=20)
+    assert len(arena.puck_cells) == 500 and int(arena.obstacle.sum()) == 20
+    starts = arena.starts(1000, pucks=arena.puck_cells)
+    assert len({tuple(c) for c in starts}) == 1000
+    assert not arena.obstacle[starts[:, 0], starts[:, 1]].any()
+    assert rules.pucks_on_floor(np.zeros((3, 3), dtype=bool)) == 0

@@ -1,0 +1,252 @@
+"""Each policy's choice distribution against its formula in the paper, and its bookkeeping."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from agents.policies import PAPER_POLICIES, REGISTRY, Policy, get_policy, register
+from agents.policies.adaptive_pursuit import AdaptivePursuit
+from agents.policies.boltzmann import Boltzmann
+from agents.policies.epsilon_greedy import EpsilonGreedy
+from agents.policies.fifo_list import FifoList, remember
+from agents.policies.greedy import Greedy
+from agents.policies.probability_matching import ProbabilityMatching
+from agents.policies.random_search import RandomSearch
+from agents.policies.rmax import RMax
+from agents.policies.simulated_annealing import SimulatedAnnealing
+from model import rules
+from model.scenario import ForagingScenario
+
+X, Z, G = 5, 5, 0
+DRAWS = 40_000
+TOL = 0.012  # about 5 standard errors of a frequency estimated from DRAWS draws
+
+
+class Setup:
+    """One robot at (X, Z) on an open 12 x 12 floor, with its policy's state."""
+
+    def __init__(self, policy: type[Policy], **params) -> None:
+        self.policy = policy
+        self.scenario = ForagingScenario(policy=policy.NAME, **params)
+        self.params = policy.pack(self.scenario)
+        self.q = np.zeros((12, 12, 2, 4))
+        self.table, self.memory = policy.new_state(self.scenario, 12, 12)
+        policy.start_set(self.q, self.table, self.memory, self.params)
+        policy.start_run(self.memory, self.params)
+        self.obstacle = np.zeros((12, 12), dtype=bool)
+        self.home = np.zeros((12, 12), dtype=bool)
+        self.puck = np.zeros((12, 12), dtype=bool)
+        self.occupant = np.full((12, 12), -1, dtype=np.int64)
+        self.occupant[X, Z] = 0
+        self.rng = np.random.default_rng(7)
+
+    def choose(self, t: int = 0) -> int:
+        return self.policy.choose(
+            self.q, X, Z, G, self.table, self.memory, self.params, t,
+            self.obstacle, self.home, self.puck, self.occupant, self.rng,
+        )  # fmt: skip
+
+    def frequencies(self, t: int = 0, draws: int = DRAWS) -> np.ndarray:
+        counts = np.bincount([self.choose(t) for _ in range(draws)], minlength=4)
+        return counts / draws
+
+    def learn(self, a: int, q_old: float, q_new: float, nx: int, nz: int, ng: int) -> None:
+        self.policy.learn(
+            self.q, X, Z, G, a, q_old, q_new, nx, nz, ng,
+            self.table, self.memory, self.params, self.rng,
+        )  # fmt: skip
+
+
+def test_registry_has_the_papers_nine_policies():
+    assert PAPER_POLICIES == (
+        "random",
+        "greedy",
+        "epsilon-greedy",
+        "boltzmann",
+        "simulated-annealing",
+        "probability-matching",
+        "adaptive-pursuit",
+        "rmax",
+        "fifo-list",
+    )
+    for name in PAPER_POLICIES:
+        assert "eq" in (REGISTRY[name].__doc__ or "").lower() or name == "rmax"
+    with pytest.raises(ValueError, match="unknown policy 'nope'"):
+        get_policy("nope")
+
+
+def test_random_is_uniform():
+    s = Setup(RandomSearch)
+    s.q[X, Z, G] = [9.0, 0.0, 0.0, 0.0]
+    np.testing.assert_allclose(s.frequencies(), 0.25, atol=TOL)
+
+
+def test_greedy_takes_the_best_and_breaks_ties_uniformly():
+    s = Setup(Greedy)
+    s.q[X, Z, G] = [1.0, 3.0, 2.0, -1.0]
+    assert {s.choose() for _ in range(200)} == {1}
+    s.q[X, Z, G] = [3.0, 3.0, 2.0, 3.0]
+    np.testing.assert_allclose(s.frequencies(), [1 / 3, 1 / 3, 0, 1 / 3], atol=TOL)
+
+
+def test_epsilon_greedy_explores_with_probability_epsilon():
+    s = Setup(EpsilonGreedy, epsilon=0.2)
+    s.q[X, Z, G] = [0.0, 0.0, 5.0, 0.0]
+    expected = np.full(4, 0.2 / 4)
+    expected[2] += 0.8
+    np.testing.assert_allclose(s.frequencies(), expected, atol=TOL)
+
+
+@pytest.mark.parametrize("t", [0, 300, 5000])
+def test_boltzmann_probabilities_follow_eqs_4_to_6(t):
+    s = Setup(Boltzmann, t_max=500.0, decay=0.009)
+    q = np.array([1.0, 4.0, 0.0, -2.0]) * 50
+    s.q[X, Z, G] = q
+    temp = 500.0 * math.exp(-0.009 * t) + 1.0
+    expected = np.exp(q / temp) / np.exp(q / temp).sum()
+    np.testing.assert_allclose(s.frequencies(t), expected, atol=TOL)
+
+
+def test_simulated_annealing_follows_the_metropolis_criterion():
+    s = Setup(SimulatedAnnealing, t_max=2.0, decay=0.0)
+    q = np.array([0.0, 2.0, 1.0, -1.0])
+    s.q[X, Z, G] = q
+    temp = 2.0 + 1.0
+    accept = np.minimum(1.0, np.exp((q - q.max()) / temp))
+    expected = accept / 4
+    expected[1] = 0.25 + ((1 - accept) / 4).sum()
+    np.testing.assert_allclose(s.frequencies(), expected, atol=TOL)
+
+
+def test_probability_matching_with_negative_q_stays_within_pmin_pmax():
+    s = Setup(ProbabilityMatching, p_min=0.1, gamma=0.9)
+    floor = -2.0 / (1 - 0.9)  # collision (-1) plus carry or home penalty (-1), discounted
+    assert s.params[1] == pytest.approx(floor)
+    q = np.array([-5.0, -1.0, 3.0, 0.0])
+    s.q[X, Z, G] = q
+    w = q - floor
+    expected = 0.1 + (1 - 4 * 0.1) * w / w.sum()
+    freq = s.frequencies()
+    np.testing.assert_allclose(freq, expected, atol=TOL)
+    # At the extremes the probabilities reach exactly Pmin and Pmax = 1 - (K-1) Pmin.
+    s.q[X, Z, G] = [floor, floor, floor, 100.0]
+    np.testing.assert_allclose(s.frequencies(), [0.1, 0.1, 0.1, 0.7], atol=TOL)
+    # No information (all Q at the floor): uniform.
+    s.q[X, Z, G] = floor
+    np.testing.assert_allclose(s.frequencies(), 0.25, atol=TOL)
+
+
+def test_adaptive_pursuit_moves_probabilities_by_eqs_11_and_12():
+    s = Setup(AdaptivePursuit, p_min=0.1, alpha=0.1)
+    assert s.params[1] == pytest.approx(0.1)  # beta defaults to alpha
+    np.testing.assert_allclose(s.table[X, Z, G], 0.25)
+    s.q[X, Z, G] = [0.0, 0.0, 1.0, 0.0]
+    s.learn(2, 0.0, 1.0, X + 1, Z, G)
+    p = s.table[X, Z, G]
+    np.testing.assert_allclose(p[2], 0.25 + 0.1 * (0.7 - 0.25))
+    np.testing.assert_allclose(p[[0, 1, 3]], 0.25 + 0.1 * (0.1 - 0.25))
+    assert p.sum() == pytest.approx(1.0)
+    for _ in range(400):
+        s.learn(2, 0.0, 1.0, X + 1, Z, G)
+    np.testing.assert_allclose(s.table[X, Z, G], [0.1, 0.1, 0.7, 0.1], atol=1e-9)
+    np.testing.assert_allclose(s.frequencies(), [0.1, 0.1, 0.7, 0.1], atol=TOL)
+    assert Setup(AdaptivePursuit, beta=0.5).params[1] == 0.5
+
+
+def test_rmax_is_optimistic_and_prefers_unvisited_pairs():
+    s = Setup(RMax, rmax_c=5, rmax_value=100.0, epsilon=0.2)
+    assert np.all(s.q == 100.0)
+    s.table[X, Z, G] = [5, 5, 2, 5]
+    assert {s.choose() for _ in range(200)} == {2}
+    s.table[X, Z, G] = [0, 5, 4, 5]
+    np.testing.assert_allclose(s.frequencies(), [0.5, 0, 0.5, 0], atol=TOL)
+    s.table[X, Z, G] = 5  # all known: epsilon-greedy
+    s.q[X, Z, G] = [100.0, 90.0, 80.0, 70.0]
+    np.testing.assert_allclose(s.frequencies(), [0.85, 0.05, 0.05, 0.05], atol=TOL)
+    s.learn(3, 0.0, 0.0, X - 1, Z, G)
+    assert s.table[X, Z, G, 3] == 6
+
+
+def target(a: int) -> tuple[int, int, int]:
+    return X + rules.DX[a], Z + rules.DZ[a], G
+
+
+def test_fifo_list_skips_listed_states_and_falls_back_to_greedy():
+    s = Setup(FifoList)
+    s.q[X, Z, G] = [4.0, 1.0, 3.0, 2.0]  # NORTH best, then EAST
+    assert s.choose() == rules.NORTH
+    remember(s.memory, *target(rules.NORTH))
+    assert {s.choose() for _ in range(100)} == {rules.EAST}
+    remember(s.memory, *target(rules.EAST))
+    assert {s.choose() for _ in range(100)} == {rules.WEST}
+    remember(s.memory, *target(rules.WEST))
+    remember(s.memory, *target(rules.SOUTH))
+    assert {s.choose() for _ in range(100)} == {rules.NORTH}  # all listed: greedy over all
+    assert FifoList.listed_states(s.memory)[0] == target(rules.SOUTH)
+
+
+def test_fifo_list_treats_a_blocked_move_as_staying_put():
+    s = Setup(FifoList)
+    s.q[X, Z, G] = [4.0, 1.0, 3.0, 2.0]
+    s.obstacle[target(rules.NORTH)[:2]] = True
+    assert s.choose() == rules.NORTH  # colliding keeps the robot at (X, Z): not listed yet
+    remember(s.memory, X, Z, G)
+    assert {s.choose() for _ in range(100)} == {rules.EAST}
+
+
+def test_fifo_list_size_follows_eq_14_within_bounds():
+    s = Setup(FifoList, n0=7, n_min=2, n_max=15)
+    assert s.memory[0] == 7
+    s.learn(0, 0.0, 1.0, *target(0))  # Q rose: exploit more
+    assert s.memory[0] == 6
+    s.learn(0, 1.0, 1.0, *target(0))  # unchanged
+    assert s.memory[0] == 6
+    s.learn(0, 1.0, 0.5, *target(0))  # Q fell: explore more
+    assert s.memory[0] == 7
+    for _ in range(30):
+        s.learn(0, 1.0, 0.0, *target(0))
+    assert s.memory[0] == 15
+    for _ in range(30):
+        s.learn(0, 0.0, 1.0, *target(0))
+    assert s.memory[0] == 2
+
+
+def test_fifo_list_holds_only_the_last_n_states():
+    s = Setup(FifoList, n0=2, n_min=2, n_max=4)
+    states = [(1, 1, 0), (2, 1, 0), (3, 1, 0), (4, 1, 0), (5, 1, 1)]
+    for state in states:
+        remember(s.memory, *state)
+    assert FifoList.listed_states(s.memory) == [(5, 1, 1), (4, 1, 0)]
+    s.memory[0] = 4  # a longer list reaches back to older states, oldest leave first
+    assert FifoList.listed_states(s.memory) == states[::-1][:4]
+    FifoList.start_run(s.memory, s.params)
+    assert FifoList.listed_states(s.memory) == [] and s.memory[0] == 2
+
+
+def test_a_tenth_policy_registers_without_touching_the_model():
+    from model.jit import rule
+    from model.kernel import simulate_set
+    from model.model import ForagingModel
+
+    @register
+    class AlwaysEast(Policy):
+        """A test policy: always EAST."""
+
+        NAME = "always-east"
+
+        @staticmethod
+        @rule
+        def choose(q, x, z, g, table, memory, params, t, obstacle, home, puck, occupant, rng):
+            return 2
+
+    try:
+        model = ForagingModel(policy="always-east", runs=1, steps_per_run=40, rng=3)
+        frame = model.run_set()
+        assert frame["collisions"].iloc[0] > 0  # it runs into the east wall
+        kernel = simulate_set(model.scenario, 3).runs
+        assert frame.equals(kernel)
+    finally:
+        REGISTRY.pop("always-east", None)
