@@ -5,7 +5,7 @@ line the northern edge::
 
     #  wall or obstacle box        H  home region
     P  a puck's cell               R  a robot's start cell, inside home
-    .  free floor
+    .  free floor                  S  a robot's start cell outside home
 
 Lines starting with ``;`` are comments. The arena's outer edge is a wall whether or not the map
 draws one. ``Arena.open_field`` builds large arenas in code (used to scale to 1,000 robots).
@@ -19,7 +19,14 @@ from pathlib import Path
 import numpy as np
 
 MAPS_DIR = Path(__file__).resolve().parent.parent / "data" / "maps"
-LEGEND = {"#": "obstacle", "H": "home", "P": "puck", "R": "start", ".": "floor"}
+LEGEND = {
+    "#": "obstacle",
+    "H": "home",
+    "P": "puck",
+    "R": "start in home",
+    "S": "start on the floor",
+    ".": "floor",
+}
 
 
 @dataclass(frozen=True, eq=False)
@@ -91,7 +98,7 @@ class Arena:
             obstacle=obstacle,
             home=home,
             puck_cells=_cells(grid == "P"),
-            start_cells=_cells(grid == "R"),
+            start_cells=_cells((grid == "R") | (grid == "S")),
             text=text,
         )
 
@@ -112,11 +119,18 @@ class Arena:
 
     @classmethod
     def open_field(
-        cls, width: int, height: int, home: int = 2, pucks: int = 10, obstacles: int = 0
+        cls,
+        width: int,
+        height: int,
+        home: int = 2,
+        pucks: int = 10,
+        obstacles: int = 0,
+        spread_starts: int = 0,
     ) -> Arena:
         """An open arena with a central ``home`` x ``home`` nest and evenly spread pucks and boxes.
 
-        Deterministic, so that it needs no seed. Robots start in home, then on the nearest floor.
+        Deterministic, so that it needs no seed. Robots start in home, then on the nearest floor;
+        ``spread_starts`` start cells spread over the floor instead (uniform density).
         """
         if width < 3 or height < 3 or home < 1 or home > min(width, height) - 2:
             raise ValueError(f"open_field {width}x{height} cannot hold a {home}x{home} home")
@@ -124,13 +138,13 @@ class Arena:
         x0, z0 = (width - home) // 2, (height - home) // 2
         grid[x0 : x0 + home, z0 : z0 + home] = "H"
         floor = _cells(grid == ".")
-        if pucks + obstacles > len(floor):
-            raise ValueError(f"open_field {width}x{height}: too many pucks and obstacles")
+        if pucks + obstacles + spread_starts > len(floor):
+            raise ValueError(f"open_field {width}x{height}: too many pucks, obstacles and starts")
         # Spread over the floor with a fixed stride, a golden-ratio walk through reading order.
-        picks = _spread(len(floor), pucks + obstacles)
+        picks = _spread(len(floor), pucks + obstacles + spread_starts)
         for k, idx in enumerate(picks):
             x, z = floor[idx]
-            grid[x, z] = "#" if k < obstacles else "P"
+            grid[x, z] = "#" if k < obstacles else "P" if k < obstacles + pucks else "S"
         rows = ["".join(grid[:, z]) for z in range(height - 1, -1, -1)]
         return cls.from_text("\n".join(rows) + "\n", name=f"open-{width}x{height}")
 
@@ -186,7 +200,7 @@ class Arena:
         for x, z in self.puck_cells:
             grid[x, z] = "P"
         for x, z in self.start_cells:
-            grid[x, z] = "R"
+            grid[x, z] = "R" if self.home[x, z] else "S"
         return "\n".join("".join(grid[:, z]) for z in range(self.height - 1, -1, -1)) + "\n"
 
 

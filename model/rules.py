@@ -230,19 +230,20 @@ def repulsion_action(i, x, z, pos, obstacle, occupant, radius2, rng):
     set either way, so the cost per robot never grows with the swarm.
     """
     width, height = occupant.shape
-    reach = int(math.sqrt(radius2))
+    r2 = int(radius2)  # squared distances between cells are whole numbers
+    reach = int(math.sqrt(r2))
     big = 1 << 40
     m0 = m1 = m2 = m3 = big
-    if pos.shape[0] <= (2 * reach + 1) ** 2:
+    if 2 * pos.shape[0] <= (2 * reach + 1) ** 2:
         for j in range(pos.shape[0]):
             nx = pos[j, 0]
             nz = pos[j, 1]
-            if j != i and (nx - x) ** 2 + (nz - z) ** 2 <= radius2:
+            if j != i and (nx - x) ** 2 + (nz - z) ** 2 <= r2:
                 m0, m1, m2, m3 = _nearer(m0, m1, m2, m3, x, z, nx, nz)
     else:
         for dx in range(max(-reach, -x), min(reach, width - 1 - x) + 1):
             span = reach
-            while dx * dx + span * span > radius2:
+            while dx * dx + span * span > r2:
                 span -= 1
             nx = x + dx
             for nz in range(max(z - span, 0), min(z + span, height - 1) + 1):
