@@ -2,33 +2,45 @@
 
 from agents.policies.base import Policy
 from model.jit import rule
-from model.rules import N_ACTIONS, best_action, greedy_action, resolve_move
+from model.rules import best_action, greedy_action, resolve_move
 
-# memory layout: [N_t, entries stored, next slot, then (x, z, G) for each of n_max slots]
+ALL_ACTIONS = 0b1111
+
+# memory layout: [N_t, entries stored, next slot, then one state key per slot (n_max slots)]
 SIZE, COUNT, HEAD, SLOTS = 0, 1, 2, 3
 
 
 @rule
-def listed(memory, x, z, g):
-    """Is (x, z, G) among the N_t most recently visited states?"""
-    capacity = (memory.shape[0] - SLOTS) // 3
+def state_key(x, z, g):
+    """One integer for a state (x, z, G), so that the list compares one number per entry."""
+    return (x << 21) | (z << 1) | g
+
+
+@rule
+def listed_actions(memory, k0, k1, k2, k3):
+    """Bit mask of the actions whose resulting state (by key) is among the last N_t visited."""
+    capacity = memory.shape[0] - SLOTS
     slot = memory[HEAD]
+    mask = 0
     for _ in range(min(memory[SIZE], memory[COUNT])):
         slot = slot - 1 if slot > 0 else capacity - 1
-        base = SLOTS + 3 * slot
-        if memory[base] == x and memory[base + 1] == z and memory[base + 2] == g:
-            return True
-    return False
+        key = memory[SLOTS + slot]
+        if key == k0:
+            mask |= 1
+        if key == k1:
+            mask |= 2
+        if key == k2:
+            mask |= 4
+        if key == k3:
+            mask |= 8
+    return mask
 
 
 @rule
 def remember(memory, x, z, g):
     """Push a visited state; the oldest leaves first."""
-    capacity = (memory.shape[0] - SLOTS) // 3
-    base = SLOTS + 3 * memory[HEAD]
-    memory[base] = x
-    memory[base + 1] = z
-    memory[base + 2] = g
+    capacity = memory.shape[0] - SLOTS
+    memory[SLOTS + memory[HEAD]] = state_key(x, z, g)
     memory[HEAD] = memory[HEAD] + 1 if memory[HEAD] + 1 < capacity else 0
     memory[COUNT] = min(memory[COUNT] + 1, capacity)
 
@@ -48,15 +60,15 @@ class FifoList(Policy):
 
     @classmethod
     def memory_size(cls, scenario):
-        return SLOTS + 3 * scenario.n_max
+        return SLOTS + scenario.n_max
 
     @classmethod
     def listed_states(cls, memory):
         """The tabu list, newest first: the last N_t states pushed."""
-        capacity = (len(memory) - SLOTS) // 3
+        capacity = len(memory) - SLOTS
         span = min(int(memory[SIZE]), int(memory[COUNT]))
-        slots = [(int(memory[HEAD]) - 1 - k) % capacity for k in range(span)]
-        return [tuple(int(v) for v in memory[SLOTS + 3 * s : SLOTS + 3 * s + 3]) for s in slots]
+        keys = [int(memory[SLOTS + (int(memory[HEAD]) - 1 - k) % capacity]) for k in range(span)]
+        return [(key >> 21, (key >> 1) & (2**20 - 1), key & 1) for key in keys]
 
     @staticmethod
     @rule
@@ -67,11 +79,18 @@ class FifoList(Policy):
     @staticmethod
     @rule
     def choose(q, x, z, g, table, memory, params, t, obstacle, home, puck, occupant, rng):
-        open_actions = 0
-        for a in range(N_ACTIONS):
-            nx, nz, ng, _ = resolve_move(x, z, g, a, obstacle, home, puck, occupant)
-            if not listed(memory, nx, nz, ng):
-                open_actions |= 1 << a
+        x0, z0, g0, _ = resolve_move(x, z, g, 0, obstacle, home, puck, occupant)
+        x1, z1, g1, _ = resolve_move(x, z, g, 1, obstacle, home, puck, occupant)
+        x2, z2, g2, _ = resolve_move(x, z, g, 2, obstacle, home, puck, occupant)
+        x3, z3, g3, _ = resolve_move(x, z, g, 3, obstacle, home, puck, occupant)
+        listed = listed_actions(
+            memory,
+            state_key(x0, z0, g0),
+            state_key(x1, z1, g1),
+            state_key(x2, z2, g2),
+            state_key(x3, z3, g3),
+        )
+        open_actions = ALL_ACTIONS & ~listed
         if open_actions == 0:
             return greedy_action(q[x, z, g], rng)
         return best_action(q[x, z, g], open_actions, rng)
