@@ -1,0 +1,213 @@
+"""A sweep's results in one SQLite file: crash-safe, resumable, one transaction per task.
+
+``sweep.sqlite`` in the output folder holds four tables:
+
+- ``meta``: what the folder is a sweep of (name, ``sweep_hash``, engine, metrics, the sweep
+  file's text, schema version).
+- ``sessions``: one row per ``forage sweep`` invocation, with ``model.results.provenance()``.
+- ``tasks``: one row per finished task (one set: a parameter combination and a seed), keyed by
+  the task's content hash, with its parameters, seed, version, sweep hash, host, start/end time.
+- ``runs``: the task's per-run rows, every column of ``model.results.RUN_COLUMNS``.
+
+A task and its runs are written in one transaction, so a task is either stored whole or not at
+all, whatever kills the process; the task key is the primary key, so nothing is stored twice.
+"""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+from collections.abc import Iterator
+from contextlib import contextmanager
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from model.results import RUN_COLUMNS, provenance
+from model.scenario import PARAMETERS
+
+FILENAME = "sweep.sqlite"
+SCHEMA = 1
+LABEL_COLUMNS = ("sweep", "task")
+_INTEGER = {"set", "run", "seed", "steps", "pucks_home", "collisions"}
+_TEXT = {"policy", "engine", "version"}
+
+
+def now() -> str:
+    return datetime.now(UTC).isoformat(timespec="milliseconds")
+
+
+def _sql_type(column: str) -> str:
+    default = PARAMETERS.get(column)
+    if column in _TEXT or isinstance(default, str):
+        return "TEXT"
+    if column in _INTEGER or isinstance(default, int):  # booleans as 0/1, restored on export
+        return "INTEGER"
+    return "REAL"
+
+
+def _native(value: Any) -> Any:
+    return value.item() if isinstance(value, np.generic) else value
+
+
+_RUN_TABLE = ", ".join(f'"{c}" {_sql_type(c)}' for c in RUN_COLUMNS)
+_DDL = f"""
+CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS sessions (
+    id INTEGER PRIMARY KEY, started TEXT NOT NULL, finished TEXT, sweep_hash TEXT NOT NULL,
+    tasks_stored INTEGER NOT NULL DEFAULT 0, provenance TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS tasks (
+    key TEXT PRIMARY KEY, combination INTEGER NOT NULL, seed_index INTEGER NOT NULL,
+    seed INTEGER NOT NULL, engine TEXT NOT NULL, params TEXT NOT NULL, version TEXT NOT NULL,
+    sweep_hash TEXT NOT NULL, host TEXT, started TEXT NOT NULL, finished TEXT NOT NULL,
+    stored TEXT NOT NULL, session INTEGER REFERENCES sessions(id));
+CREATE TABLE IF NOT EXISTS runs (
+    task TEXT NOT NULL REFERENCES tasks(key), sweep TEXT NOT NULL, {_RUN_TABLE},
+    PRIMARY KEY (task, run));
+"""
+
+
+class StoreError(Exception):
+    """The folder cannot hold (or does not hold) this sweep's results; one clear sentence."""
+
+
+class Store:
+    """The results database of one sweep folder."""
+
+    def __init__(self, folder: Path) -> None:
+        self.folder = Path(folder)
+        self.path = self.folder / FILENAME
+        self.session: int | None = None
+        try:  # autocommit: transactions are explicit (``_Transaction``)
+            self.db = sqlite3.connect(self.path, timeout=30, isolation_level=None)
+            self.db.execute("PRAGMA foreign_keys = ON")
+            self._tables = {
+                r[0] for r in self.db.execute("SELECT name FROM sqlite_master WHERE type='table'")
+            }
+        except sqlite3.OperationalError as err:
+            raise StoreError(f"cannot open {self.path}: {err}") from None
+        except sqlite3.DatabaseError as err:
+            raise StoreError(f"{self.path} is not a sweep results database ({err})") from None
+
+    # --- identity -------------------------------------------------------------------------
+
+    def meta(self) -> dict[str, str]:
+        if "meta" not in self._tables:
+            return {}
+        return dict(self.db.execute("SELECT key, value FROM meta"))
+
+    def claim(self, meta: dict[str, str], force: bool = False) -> None:
+        """Make the folder this sweep's, or refuse (before writing anything) if it is another's.
+
+        ``meta`` must hold ``sweep_hash`` and ``engine``. With ``force`` a folder of another
+        sweep file is taken over: its stored tasks stay, the new file's missing tasks are added.
+        """
+        old = self.meta()
+        if old and old.get("schema") != str(SCHEMA):
+            raise StoreError(f"{self.path} has schema {old.get('schema')}, not {SCHEMA}")
+        if old and not force:
+            if old["sweep_hash"] != meta["sweep_hash"]:
+                raise StoreError(
+                    f"{self.folder} holds results of a different sweep file "
+                    f"({old.get('name')!r}, hash {old['sweep_hash'][:12]}; this file has "
+                    f"{meta['sweep_hash'][:12]}): use another --out, or --force to keep them "
+                    "and add this file's tasks"
+                )
+            if old["engine"] != meta["engine"]:
+                raise StoreError(
+                    f"{self.folder} holds results of the {old['engine']!r} engine, not "
+                    f"{meta['engine']!r}: use --engine {old['engine']}, another --out, or --force"
+                )
+        with self._transaction():
+            for statement in _DDL.split(";"):
+                if statement.strip():
+                    self.db.execute(statement)
+            rows = {**meta, "schema": str(SCHEMA)}
+            if not old:
+                rows["created"] = now()
+            self.db.executemany(
+                "INSERT OR REPLACE INTO meta (key, value) VALUES (?, ?)", rows.items()
+            )
+        self._tables = {"meta", "sessions", "tasks", "runs"}
+
+    def begin_session(self, **extra: Any) -> None:
+        info = provenance(**extra)
+        with self._transaction():
+            cursor = self.db.execute(
+                "INSERT INTO sessions (started, sweep_hash, provenance) VALUES (?, ?, ?)",
+                (now(), self.meta()["sweep_hash"], json.dumps(info, default=str)),
+            )
+        self.session = cursor.lastrowid
+
+    def end_session(self, stored: int) -> None:
+        if self.session is not None:
+            with self._transaction():
+                self.db.execute(
+                    "UPDATE sessions SET finished = ?, tasks_stored = ? WHERE id = ?",
+                    (now(), stored, self.session),
+                )
+
+    # --- tasks ----------------------------------------------------------------------------
+
+    def done_keys(self) -> set[str]:
+        if "tasks" not in self._tables:
+            return set()
+        return {r[0] for r in self.db.execute("SELECT key FROM tasks")}
+
+    def add(self, info: dict[str, Any], rows: pd.DataFrame) -> bool:
+        """Store one finished task and its runs in one transaction; False if already stored.
+
+        ``info`` holds the ``tasks`` columns (key, combination, seed_index, seed, engine, params,
+        version, sweep_hash, host, started, finished).
+        """
+        record = {**info, "params": json.dumps(info["params"]), "stored": now()}
+        record["session"] = self.session
+        columns = ("task", "sweep", *RUN_COLUMNS)
+        data = [[info["key"]] * len(rows), *(rows[c].tolist() for c in columns[1:])]
+        values = list(zip(*data, strict=True))  # .tolist(): plain Python values for sqlite3
+        with self._transaction():
+            cursor = self.db.execute(
+                f"INSERT OR IGNORE INTO tasks ({', '.join(record)}) "
+                f"VALUES ({', '.join('?' * len(record))})",
+                tuple(_native(v) for v in record.values()),
+            )
+            if cursor.rowcount == 0:
+                return False
+            names = ", ".join(f'"{c}"' for c in columns)
+            self.db.executemany(
+                f"INSERT INTO runs ({names}) VALUES ({', '.join('?' * len(columns))})", values
+            )
+        return True
+
+    def runs(self) -> pd.DataFrame:
+        """Every stored run: ``RUN_COLUMNS`` then ``sweep``, ``task``, in the sweep's order."""
+        columns = [*RUN_COLUMNS, *LABEL_COLUMNS]
+        if "runs" not in self._tables:
+            return pd.DataFrame(columns=columns)
+        select = ", ".join(f'r."{c}"' for c in RUN_COLUMNS)
+        frame = pd.read_sql_query(
+            f"SELECT {select}, r.sweep, r.task FROM runs r JOIN tasks t ON r.task = t.key "
+            "ORDER BY t.combination, t.seed_index, t.key, r.run",
+            self.db,
+        )
+        for name, default in PARAMETERS.items():
+            if isinstance(default, bool):
+                frame[name] = frame[name].astype(bool)
+        return frame[columns]
+
+    def close(self) -> None:
+        self.db.close()
+
+    @contextmanager
+    def _transaction(self) -> Iterator[None]:
+        """``BEGIN IMMEDIATE`` ... ``COMMIT``, or ``ROLLBACK`` if anything goes wrong."""
+        self.db.execute("BEGIN IMMEDIATE")
+        try:
+            yield
+        except BaseException:
+            self.db.execute("ROLLBACK")
+            raise
+        self.db.execute("COMMIT")

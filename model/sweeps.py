@@ -1,0 +1,350 @@
+"""Parameter sweeps: ``forage sweep`` runs a sweep file's tasks, ``forage export`` writes CSV.
+
+Tasks run in local processes (default) or on a ``dask.distributed`` cluster (``--scheduler``);
+either way each finished task is stored at once in the output folder's ``sweep.sqlite``
+(``model.store``), so a sweep stopped in any way resumes where it was. Seeds come from the
+sweep file, never from the worker: 1 process, N processes and Dask give the same numbers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import itertools
+import json
+import math
+import multiprocessing
+import os
+import socket
+import sqlite3
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from model.cli import CLIError, prepare_out
+from model.protocol import SetTask, default_workers, run_task, warm_up
+from model.results import (
+    ID_COLUMNS,
+    METRIC_COLUMNS,
+    PARAM_COLUMNS,
+    RESULTS_DIR,
+    TABLE_METRICS,
+    confidence_interval,
+    summarise,
+)
+from model.store import FILENAME, LABEL_COLUMNS, Store, StoreError, now
+from model.sweepspec import Planned, SweepSpec, load_spec
+
+Result = dict[str, Any]
+EXPORT_COLUMNS = (*ID_COLUMNS, *PARAM_COLUMNS, *METRIC_COLUMNS, "version", *LABEL_COLUMNS)
+
+
+# --- running tasks ----------------------------------------------------------------------------
+
+
+def execute(task: SetTask) -> Result:
+    """Run one task wherever it lands (this process, a pool process, a Dask worker), timed.
+
+    Returns ``rows``, ``started``, ``finished``, ``host``; or ``error`` if the task raised.
+    """
+    started = now()
+    try:
+        rows = run_task(task)
+    except Exception as err:
+        return {"error": f"{type(err).__name__}: {err}"}
+    return {"rows": rows, "started": started, "finished": now(), "host": socket.gethostname()}
+
+
+def run_local(planned: list[Planned], workers: int) -> Iterator[tuple[Planned, Result]]:
+    """Run tasks here (``workers`` = 1) or in a pool of processes, yielding as they finish.
+
+    At most ``2 * workers`` tasks are in flight, so tasks start in the sweep's order.
+    """
+    if workers <= 1 or len(planned) <= 1:
+        for p in planned:
+            yield p, execute(p.task)
+        return
+    kernel = [p.task.params["policy"] for p in planned if p.task.engine == "kernel"]
+    if kernel:
+        warm_up(kernel)  # compile once here; the pool's processes load numba's cache
+    pool = ProcessPoolExecutor(
+        workers,
+        mp_context=multiprocessing.get_context("spawn"),
+        initializer=exit_with_parent,
+        initargs=(os.getpid(),),
+    )
+    todo, pending = iter(planned), {}
+    try:
+        while True:
+            for p in itertools.islice(todo, 2 * workers - len(pending)):
+                pending[pool.submit(execute, p.task)] = p
+            if not pending:
+                return
+            done, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for future in done:
+                yield pending.pop(future), future.result()
+    finally:
+        pool.shutdown(wait=False, cancel_futures=True)
+
+
+def exit_with_parent(parent: int) -> None:
+    """Pool initializer: end this worker when the sweep's process is gone (e.g. SIGKILLed)."""
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
+
+
+def connect(address: str):
+    """A ``dask.distributed`` client of the scheduler at ``address``, or a one-line error."""
+    try:
+        from distributed import Client
+    except ImportError:
+        raise CLIError(
+            "--scheduler needs dask.distributed: pip install 'swarm-forage[cluster]'"
+        ) from None
+    try:
+        return Client(address, timeout="10s")
+    except (OSError, TimeoutError, ValueError) as err:
+        raise CLIError(f"cannot reach the Dask scheduler at {address}: {err}") from None
+
+
+def run_dask(planned: list[Planned], client) -> Iterator[tuple[Planned, Result]]:
+    """Send tasks to a Dask cluster, yielding as they finish; closes ``client`` at the end.
+
+    About twice as many tasks as the cluster has threads are in flight (rechecked every few
+    seconds, as workers come and go), so tasks start in the sweep's order.
+    """
+    from distributed import as_completed
+
+    todo, owner, queue = iter(planned), {}, as_completed()
+    checked, window = -math.inf, 4
+
+    def fill() -> None:
+        nonlocal checked, window
+        if time.monotonic() - checked > 5:
+            checked, window = time.monotonic(), max(4, 2 * sum(client.nthreads().values()))
+        for p in itertools.islice(todo, max(0, window - len(owner))):
+            future = client.submit(execute, p.task, key=f"forage-{p.key}", pure=False)
+            owner[future.key] = p
+            queue.add(future)
+
+    try:
+        fill()
+        for future in queue:
+            try:
+                result = future.result()
+            except Exception as err:  # e.g. KilledWorker: the task took down its workers
+                result = {"error": f"{type(err).__name__}: {err}"}
+            future.release()
+            yield owner.pop(future.key), result
+            fill()
+    finally:
+        client.close()
+
+
+# --- forage sweep -----------------------------------------------------------------------------
+
+
+def sweep_command(args: argparse.Namespace) -> int:
+    """``forage sweep SPEC``: run what is not yet stored; 0 done, 1 tasks failed, 130 stopped."""
+    spec = load_spec(args.spec)
+    planned = spec.plan(args.engine)  # checks every combination before anything is written
+    if args.scheduler and args.workers is not None:
+        raise CLIError("give --workers (local processes) or --scheduler (Dask), not both")
+    workers = default_workers() if args.workers is None else args.workers
+    if workers < 1:
+        raise CLIError(f"--workers {workers} must be at least 1")
+    client = connect(args.scheduler) if args.scheduler else None
+    try:
+        out = prepare_out(args.out or RESULTS_DIR / spec.name)
+        store = open_store(out, spec, args.engine, args.force, Path(args.spec))
+    except BaseException:
+        if client is not None:
+            client.close()
+        raise
+    try:
+        done = store.done_keys()
+        todo = [p for p in planned if p.key not in done]
+        where = (
+            f"Dask scheduler {args.scheduler}"
+            if args.scheduler
+            else f"{min(workers, max(1, len(todo)))} local process(es)"
+        )
+        print(
+            f"sweep {spec.name}: {len(planned)} tasks ({len(planned) // len(spec.seeds)} "
+            f"combinations x {len(spec.seeds)} seeds), {len(planned) - len(todo)} already "
+            f"stored, {len(todo)} to run on {where}",
+            file=sys.stderr,
+        )
+        if todo:
+            code = _run(store, spec, todo, len(planned), args, workers, client)
+            if code:
+                return code
+        print(f"all {len(planned)} tasks stored in {store.path}; see: forage export {out}")
+        return 0
+    finally:
+        store.close()
+        if client is not None:
+            client.close()  # closing twice is harmless
+
+
+def open_store(out: Path, spec: SweepSpec, engine: str, force: bool, source: Path) -> Store:
+    """The folder's store, claimed for this sweep (refused if it holds another sweep's)."""
+    text = source.read_text(encoding="utf-8")
+    meta = {
+        "name": spec.name,
+        "sweep_hash": spec.digest,
+        "engine": engine,
+        "metrics": json.dumps(list(spec.metrics)),
+        "sweep_file": text,
+    }
+    store = None
+    try:
+        store = Store(out)
+        store.claim(meta, force=force)
+        (out / "sweep.toml").write_text(text, encoding="utf-8")
+        return store
+    except (StoreError, OSError, sqlite3.Error) as err:
+        if store is not None:
+            store.close()
+        if isinstance(err, StoreError):
+            raise CLIError(str(err)) from None
+        raise CLIError(f"cannot write results to {out / FILENAME}: {err}") from None
+
+
+def _run(
+    store: Store, spec: SweepSpec, todo: list[Planned], total: int, args, workers: int, client
+) -> int:
+    from tqdm.auto import tqdm
+
+    store.begin_session(
+        sweep_file=str(args.spec),
+        sweep_file_sha256=hashlib.sha256(Path(args.spec).read_bytes()).hexdigest(),
+        engine=args.engine,
+        workers=None if args.scheduler else workers,
+        scheduler=args.scheduler,
+    )
+    digest, stored, failures = spec.digest, 0, []
+    results = run_dask(todo, client) if client else run_local(todo, workers)
+    bar = tqdm(total=total, initial=total - len(todo), desc=spec.name, unit="task",
+               dynamic_ncols=True, file=sys.stderr)  # fmt: skip
+    try:
+        for p, result in results:
+            if "error" in result:
+                failures.append(f"task {p.key} (combination {p.combination}): {result['error']}")
+            elif store.add(task_info(p, result, digest), result["rows"]):
+                stored += 1
+            bar.update(1)
+    except KeyboardInterrupt:
+        bar.close()
+        print(f"interrupted: {stored} tasks stored this time; run the same command again to "
+              "resume", file=sys.stderr)  # fmt: skip
+        return 130
+    finally:
+        bar.close()
+        results.close()
+        store.end_session(stored)
+    if failures:
+        print(f"{len(failures)} task(s) failed and were not stored (run again to retry); "
+              f"first: {failures[0]}", file=sys.stderr)  # fmt: skip
+        return 1
+    return 0
+
+
+def task_info(p: Planned, result: Result, digest: str) -> dict[str, Any]:
+    """The ``tasks`` row of a finished task."""
+    return {
+        "key": p.key,
+        "combination": p.combination,
+        "seed_index": p.task.set_index,
+        "seed": p.task.seed,
+        "engine": p.task.engine,
+        "params": p.task.params,
+        "version": str(result["rows"]["version"].iloc[0]),
+        "sweep_hash": digest,
+        "host": result["host"],
+        "started": result["started"],
+        "finished": result["finished"],
+    }
+
+
+# --- forage export ----------------------------------------------------------------------------
+
+
+def export_command(args: argparse.Namespace) -> int:
+    """``forage export FOLDER``: the stored runs (or per-combination summaries) as CSV."""
+    frame = export_frame(Path(args.folder), per=args.per)
+    if args.output == "-":
+        try:
+            frame.to_csv(sys.stdout, index=False)
+            sys.stdout.flush()
+        except BrokenPipeError:  # e.g. `forage export DIR | head`
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
+    try:
+        frame.to_csv(args.output, index=False)
+    except OSError as err:
+        raise CLIError(f"cannot write {args.output}: {err.strerror or err}") from None
+    print(f"wrote {len(frame)} rows to {args.output}", file=sys.stderr)
+    return 0
+
+
+def export_frame(folder: Path, per: str = "run") -> pd.DataFrame:
+    """A sweep folder's results: one row per run, or per parameter combination (``per="set"``).
+
+    Per run: ``RUN_COLUMNS`` (less metrics the sweep file leaves out), then ``sweep``, ``task``.
+    Per set: ``sweep``, ``policy``, ``engine``, every parameter, ``sets``, ``n_runs``, then
+    ``<metric>_mean`` (over runs) and ``<metric>_ci95`` (95% CI over the sets' means).
+    """
+    if not folder.is_dir():
+        raise CLIError(f"{folder} is not a folder")
+    if not (folder / FILENAME).is_file():
+        raise CLIError(f"{folder} holds no sweep results ({FILENAME} is missing)")
+    try:
+        store = Store(folder)
+        try:
+            metrics = json.loads(store.meta().get("metrics", "[]")) or list(METRIC_COLUMNS)
+            runs = store.runs()
+        finally:
+            store.close()
+    except (StoreError, sqlite3.Error) as err:
+        raise CLIError(f"cannot read {folder / FILENAME}: {err}") from None
+    if per == "set":
+        return per_set(runs, metrics)
+    dropped = [m for m in METRIC_COLUMNS if m not in metrics]
+    return runs.drop(columns=dropped)
+
+
+def per_set(runs: pd.DataFrame, metrics: list[str]) -> pd.DataFrame:
+    """One row per parameter combination: mean and 95% CI (``results.summarise``)."""
+    by = ["sweep", "policy", "engine", *PARAM_COLUMNS]
+    out_columns = [*by, "sets", "n_runs", *(f"{m}_{s}" for m in metrics for s in ("mean", "ci95"))]
+    if runs.empty:
+        return pd.DataFrame(columns=out_columns)
+    # the parameter ``runs`` would clash with summarise's count of runs
+    frame = runs.rename(columns={"runs": "runs_per_set"})
+    keys = ["runs_per_set" if c == "runs" else c for c in by]
+    table = summarise(frame, by=keys).rename(columns={"runs": "n_runs"})
+    table = table.rename(columns={"runs_per_set": "runs"})
+    groups = [g for _, g in frame.groupby(keys, sort=False, dropna=False)]
+    for metric in (m for m in metrics if m not in TABLE_METRICS):
+        stats = [_mean_ci(g, metric) for g in groups]
+        table[f"{metric}_mean"] = [s[0] for s in stats]
+        table[f"{metric}_ci95"] = [s[1] for s in stats]
+    return table[out_columns]
+
+
+def _mean_ci(group: pd.DataFrame, metric: str) -> tuple[float, float]:
+    """As ``results.summarise``: mean over runs, interval over the sets' means."""
+    set_means = group.groupby(["set", "seed"])[metric].mean().to_numpy()
+    return float(group[metric].mean()), confidence_interval(set_means)[1]

@@ -1,0 +1,268 @@
+"""Sweep files: parameters to hold, parameters to vary, seeds; expanded into tasks.
+
+A sweep file is TOML, like NetLogo BehaviorSpace's experiments::
+
+    [sweep]
+    name = "epsilon-vs-fifo"   # default: the file's name
+    seeds = 5                  # a count drawn from root_seed, or a list such as [1, 2, 3]
+    root_seed = 2013
+    metrics = ["pucks_home", "collisions", "exploration"]   # optional: what export shows
+
+    [fixed]
+    runs = 10
+    steps_per_run = 5000
+
+    [vary]
+    policy = ["epsilon-greedy", "fifo-list"]
+    alpha = { start = 0.1, stop = 0.3, step = 0.1 }   # stop included
+
+Every combination of the ``[vary]`` values times every seed is one task (one set of runs).
+"""
+
+from __future__ import annotations
+
+import difflib
+import hashlib
+import itertools
+import json
+import math
+import re
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from model.protocol import SetTask, set_seeds
+from model.results import METRIC_COLUMNS
+from model.scenario import PARAMETERS, ForagingScenario, coerce
+
+DEFAULT_ROOT_SEED = 2013
+_SWEEP_KEYS = ("name", "seeds", "root_seed", "metrics")
+_RANGE_KEYS = {"start", "stop", "step"}
+_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
+_MAX_SEED = 2**63 - 1
+
+
+class SpecError(ValueError):
+    """A sweep file that cannot be run; the message is one sentence."""
+
+
+@dataclass(frozen=True)
+class Planned:
+    """One task of a sweep: its key, which combination and seed it is, and the set to run."""
+
+    key: str
+    combination: int  # 1-based, in the order of the sweep file's [vary] product
+    task: SetTask  # task.set_index is the seed's 1-based index
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    name: str
+    seeds: tuple[int, ...]
+    root_seed: int | None
+    fixed: dict[str, Any]
+    vary: dict[str, tuple[Any, ...]]
+    metrics: tuple[str, ...]
+
+    @property
+    def digest(self) -> str:
+        """SHA-256 of the content (not the layout or comments) of the sweep file."""
+        canonical = {
+            "name": self.name,
+            "seeds": list(self.seeds),
+            "fixed": dict(sorted(self.fixed.items())),
+            "vary": [[k, list(v)] for k, v in self.vary.items()],  # order matters
+            "metrics": list(self.metrics),
+        }
+        return hashlib.sha256(json.dumps(canonical).encode()).hexdigest()
+
+    def combinations(self) -> list[dict[str, Any]]:
+        """The ``[vary]`` product, each with the ``[fixed]`` parameters."""
+        names = list(self.vary)
+        return [
+            {**self.fixed, **dict(zip(names, values, strict=True))}
+            for values in itertools.product(*self.vary.values())
+        ]
+
+    def plan(self, engine: str = "kernel") -> list[Planned]:
+        """Every combination x seed, seed-major, combinations spread within each round.
+
+        After ``k`` full rounds every combination has ``k`` seeds; inside a round combinations
+        come in bit-reversed order, so a sweep stopped anywhere has covered the grid evenly.
+        """
+        combos = self.combinations()
+        full = []
+        for number, combo in enumerate(combos, start=1):
+            try:
+                params = ForagingScenario(**combo).params()
+            except ValueError as err:
+                varied = ", ".join(f"{k}={combo[k]!r}" for k in self.vary)
+                raise SpecError(f"combination {varied or '(fixed only)'}: {err}") from None
+            full.append((number, params))
+        planned = []
+        for index, seed in enumerate(self.seeds, start=1):
+            for c in spread(len(full)):
+                number, params = full[c]
+                key = task_key(params, seed, engine)
+                labels = {"sweep": self.name, "task": key}
+                planned.append(Planned(key, number, SetTask(params, index, seed, engine, labels)))
+        return planned
+
+
+def task_key(params: dict[str, Any], seed: int, engine: str) -> str:
+    """What a task computes, hashed: every scenario parameter, the seed and the engine."""
+    content = json.dumps({"params": params, "seed": seed, "engine": engine}, sort_keys=True)
+    return hashlib.sha256(content.encode()).hexdigest()[:20]
+
+
+def spread(n: int) -> list[int]:
+    """``range(n)`` in bit-reversed (van der Corput) order: every prefix is spread out."""
+    bits = max(1, (n - 1).bit_length())
+    order = (int(format(i, f"0{bits}b")[::-1], 2) for i in range(1 << bits))
+    return [i for i in order if i < n]
+
+
+# --- reading ----------------------------------------------------------------------------------
+
+
+def load_spec(path: Path) -> SweepSpec:
+    """Read and check a sweep file; ``SpecError`` (one sentence) for anything wrong."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as err:
+        reason = getattr(err, "strerror", None) or err
+        raise SpecError(f"cannot read sweep file {path}: {reason}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise SpecError(f"{path} is not valid TOML: {err}") from None
+    return parse_spec(data, default_name=path.stem)
+
+
+def parse_spec(data: dict[str, Any], default_name: str = "sweep") -> SweepSpec:
+    """Check the tables of a parsed sweep file and build the spec."""
+    for table in data:
+        if table not in ("sweep", "fixed", "vary"):
+            raise SpecError(f"unknown table [{table}] (a sweep file has [sweep], [fixed], [vary])")
+    sweep, fixed, vary = (_table(data, t) for t in ("sweep", "fixed", "vary"))
+    for key in sweep:
+        if key not in _SWEEP_KEYS:
+            raise SpecError(f"unknown key [sweep] {key}{_hint(key, _SWEEP_KEYS)}")
+    name = sweep.get("name", default_name)
+    if not isinstance(name, str) or not _NAME.match(name):
+        raise SpecError(
+            f"[sweep] name = {name!r} must be letters, digits, '.', '_' or '-' (a folder name)"
+        )
+    seeds, root = _seeds(sweep)
+    fixed_params = {k: _value("fixed", k, v) for k, v in fixed.items()}
+    varied = {}
+    for key, values in vary.items():
+        if key in fixed:
+            raise SpecError(f"{key} is both in [fixed] and in [vary]")
+        varied[key] = _values(key, values)
+    return SweepSpec(name, seeds, root, fixed_params, varied, _metrics(sweep))
+
+
+def _table(data: dict[str, Any], name: str) -> dict[str, Any]:
+    table = data.get(name, {})
+    if not isinstance(table, dict):
+        raise SpecError(f"{name} must be a table [{name}], not a value")
+    return table
+
+
+def _hint(word: str, choices) -> str:
+    close = difflib.get_close_matches(word, list(choices), n=1)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def _seeds(sweep: dict[str, Any]) -> tuple[tuple[int, ...], int | None]:
+    seeds = sweep.get("seeds", 1)
+    if isinstance(seeds, list):
+        if "root_seed" in sweep:
+            raise SpecError("[sweep] root_seed only applies when seeds is a count, not a list")
+        if not seeds:
+            raise SpecError("[sweep] seeds = [] is empty")
+        for i, seed in enumerate(seeds):
+            if not _is_int(seed) or not 0 <= seed <= _MAX_SEED:
+                raise SpecError(f"[sweep] seeds[{i}] = {seed!r} is not an integer in [0, 2**63)")
+        if len(set(seeds)) != len(seeds):
+            dup = next(s for s in seeds if seeds.count(s) > 1)
+            raise SpecError(f"[sweep] seeds lists {dup} twice")
+        return tuple(seeds), None
+    if not _is_int(seeds) or seeds < 1:
+        raise SpecError(
+            f"[sweep] seeds = {seeds!r} must be a count (an integer >= 1) or a list of integers"
+        )
+    root = sweep.get("root_seed", DEFAULT_ROOT_SEED)
+    if not _is_int(root) or root < 0:
+        raise SpecError(f"[sweep] root_seed = {root!r} is not a non-negative integer")
+    return tuple(set_seeds(root, seeds)), root
+
+
+def _metrics(sweep: dict[str, Any]) -> tuple[str, ...]:
+    metrics = sweep.get("metrics", list(METRIC_COLUMNS))
+    if not isinstance(metrics, list) or not metrics:
+        raise SpecError(f"[sweep] metrics = {metrics!r} must be a non-empty list of names")
+    for metric in metrics:
+        if metric not in METRIC_COLUMNS:
+            raise SpecError(
+                f"[sweep] unknown metric {metric!r}{_hint(str(metric), METRIC_COLUMNS)} "
+                f"(known: {', '.join(METRIC_COLUMNS)})"
+            )
+    return tuple(dict.fromkeys(metrics))
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _value(table: str, name: str, value: Any) -> Any:
+    if name not in PARAMETERS:
+        raise SpecError(
+            f"[{table}] unknown parameter {name!r}{_hint(name, PARAMETERS)} "
+            "(see ForagingScenario for the names)"
+        )
+    if isinstance(value, list | dict):
+        raise SpecError(f"[{table}] {name} must be a single value, not {value!r}")
+    try:
+        return coerce(name, value)
+    except ValueError as err:
+        raise SpecError(f"[{table}] {err}") from None
+
+
+def _values(name: str, values: Any) -> tuple[Any, ...]:
+    if isinstance(values, dict):
+        values = _range(name, values)
+    elif not isinstance(values, list):
+        raise SpecError(
+            f"[vary] {name} must be a list or a range {{ start, stop, step }}, not {values!r}"
+        )
+    if not values:
+        raise SpecError(f"[vary] {name} = [] is empty")
+    out = tuple(_value("vary", name, v) for v in values)
+    if len(set(map(repr, out))) != len(out):
+        raise SpecError(f"[vary] {name} lists a value twice: {list(out)!r}")
+    return out
+
+
+def _range(name: str, spec: dict[str, Any]) -> list[Any]:
+    if set(spec) != _RANGE_KEYS:
+        raise SpecError(f"[vary] {name} range needs exactly start, stop and step, got {spec!r}")
+    start, stop, step = spec["start"], spec["stop"], spec["step"]
+    for key in ("start", "stop", "step"):
+        value = spec[key]
+        if isinstance(value, bool) or not isinstance(value, int | float) or math.isnan(value):
+            raise SpecError(f"[vary] {name} range {key} = {value!r} is not a number")
+    shown = f"{{ start = {start}, stop = {stop}, step = {step} }}"
+    if step == 0 or not math.isfinite(step):
+        raise SpecError(f"[vary] {name} range {shown} needs a non-zero step")
+    count = math.floor((stop - start) / step + 1e-9) + 1
+    if count < 1:
+        raise SpecError(f"[vary] {name} range {shown} is empty")
+    if count > 100_000:
+        raise SpecError(f"[vary] {name} range {shown} has {count} values; more than 100000")
+    if all(_is_int(v) for v in (start, stop, step)):
+        return [start + i * step for i in range(count)]
+    return [round(start + i * step, 12) for i in range(count)]

@@ -1,0 +1,400 @@
+"""Parameter sweeps: batch_run, sweep files, crash-safe resume, Dask, export, bad input."""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import io
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from model.cli import main
+from model.results import RUN_COLUMNS, TABLE_METRICS
+from model.scenario import PARAMETERS
+from model.sweeps import EXPORT_COLUMNS, export_frame
+from model.sweepspec import SpecError, load_spec, parse_spec, spread
+
+ROOT = Path(__file__).resolve().parent.parent
+FORAGE = [sys.executable, "-m", "model.cli"]
+
+# 2 policies x 4 alphas x 5 seeds = 40 tasks of 10 runs: a few seconds on the kernel
+SWEEP = """
+[sweep]
+name = "resume-test"
+seeds = 5
+root_seed = 11
+
+[fixed]
+runs = 10
+steps_per_run = 20000
+
+[vary]
+policy = ["epsilon-greedy", "fifo-list"]
+alpha = { start = 0.1, stop = 0.4, step = 0.1 }
+"""
+TASKS = 40
+
+TINY = """
+[sweep]
+name = "tiny"
+seeds = [3, 4]
+
+[fixed]
+runs = 2
+steps_per_run = 200
+
+[vary]
+policy = ["epsilon-greedy", "fifo-list"]
+"""
+
+
+def write(folder: Path, text: str, name: str = "sweep.toml") -> Path:
+    path = folder / name
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def export_text(folder: Path, per: str = "run") -> str:
+    return export_frame(folder, per=per).to_csv(index=False)
+
+
+def stored_tasks(db: Path) -> int:
+    try:
+        with contextlib.closing(sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=5)) as con:
+            return con.execute("SELECT COUNT(*) FROM tasks").fetchone()[0]
+    except sqlite3.Error:
+        return 0
+
+
+def live_group_members(group: int) -> list[int]:
+    """Processes (not zombies) of a process group, from /proc."""
+    members = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        with contextlib.suppress(OSError, IndexError, ValueError):
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+            if fields[0] != "Z" and int(fields[2]) == group:
+                members.append(int(stat.parent.name))
+    return members
+
+
+def digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory) -> tuple[Path, str]:
+    """The sweep run uninterrupted in this process with one worker, and its export."""
+    folder = tmp_path_factory.mktemp("reference")
+    spec = write(folder, SWEEP)
+    assert main(["sweep", str(spec), "--out", str(folder / "out"), "--workers", "1"]) == 0
+    return spec, export_text(folder / "out")
+
+
+# --- Mesa's own batch_run ---------------------------------------------------------------------
+
+
+def test_batch_run_with_two_processes_gives_the_expected_columns_and_seeds():
+    import mesa
+
+    from model import ForagingModel
+
+    rows = mesa.batch_run(
+        ForagingModel,
+        parameters={"policy": ["epsilon-greedy", "fifo-list"], "runs": 2, "steps_per_run": 20},
+        rng=[1, 2],
+        number_processes=2,
+        max_steps=40,
+        data_collection_period=10,
+        display_progress=False,
+    )
+    frame = pd.DataFrame(rows)
+    expected = {"RunId", "iteration", "Step", "policy", "runs", "steps_per_run", "rng",
+                "run", "run_step", "pucks_home", "collisions", "exploration"}  # fmt: skip
+    assert expected <= set(frame.columns)
+    assert sorted(set(zip(frame["policy"], frame["rng"], strict=True))) == [
+        ("epsilon-greedy", 1), ("epsilon-greedy", 2), ("fifo-list", 1), ("fifo-list", 2)
+    ]  # fmt: skip
+    assert sorted(frame["Step"].unique()) == [0, 10, 20, 30, 40]
+    # the seed reaches the model: the last row equals a direct run with that rng
+    last = frame[(frame["policy"] == "epsilon-greedy") & (frame["rng"] == 2)].iloc[-1]
+    model = ForagingModel(policy="epsilon-greedy", runs=2, steps_per_run=20, rng=2)
+    for _ in range(40):
+        model.step()
+    assert (last["run"], last["pucks_home"], last["collisions"]) == (
+        model.run, model.pucks_home, model.collisions
+    )  # fmt: skip
+    assert last["exploration"] == pytest.approx(model.exploration)
+
+
+# --- sweep files ------------------------------------------------------------------------------
+
+
+def test_a_2x2_grid_with_3_seeds_gives_12_tasks_with_the_right_parameters(tmp_path):
+    spec = load_spec(write(tmp_path, """
+        [sweep]
+        seeds = 3
+        root_seed = 5
+        [fixed]
+        runs = 2
+        steps_per_run = 100
+        [vary]
+        policy = ["greedy", "boltzmann"]
+        gamma = [0.8, 0.95]
+    """))  # fmt: skip
+    planned = spec.plan()
+    assert len(planned) == 12 and len({p.key for p in planned}) == 12
+    grid = {(p.task.params["policy"], p.task.params["gamma"], p.task.seed) for p in planned}
+    assert grid == {(pol, g, s) for pol in ("greedy", "boltzmann") for g in (0.8, 0.95)
+                    for s in spec.seeds}  # fmt: skip
+    assert len(set(spec.seeds)) == 3
+    for p in planned:
+        assert p.task.params["runs"] == 2 and p.task.params["steps_per_run"] == 100
+        assert p.task.params["alpha"] == PARAMETERS["alpha"]  # the rest are defaults
+        assert p.task.seed == spec.seeds[p.task.set_index - 1]
+    # seed-major: every 4 consecutive tasks are the 4 combinations with one seed
+    for start in range(0, 12, 4):
+        chunk = planned[start : start + 4]
+        assert len({p.combination for p in chunk}) == 4 and len({p.task.seed for p in chunk}) == 1
+    assert spec.name == "sweep"  # the file's name when [sweep] name is absent
+
+
+def test_ranges_include_stop_without_float_noise_and_seeds_are_reproducible():
+    spec = parse_spec({"sweep": {"seeds": 2, "root_seed": 1},
+                       "vary": {"alpha": {"start": 0.1, "stop": 0.3, "step": 0.1},
+                                "n0": {"start": 3, "stop": 9, "step": 3}}})  # fmt: skip
+    assert spec.vary == {"alpha": (0.1, 0.2, 0.3), "n0": (3, 6, 9)}
+    again = parse_spec({"sweep": {"seeds": 2, "root_seed": 1}, "vary": {"n0": [3, 6, 9]}})
+    assert again.seeds == spec.seeds
+    assert parse_spec({"sweep": {"seeds": 2, "root_seed": 2}}).seeds != spec.seeds
+
+
+def test_tasks_within_a_round_are_spread_over_the_grid():
+    assert spread(6) == [0, 4, 2, 1, 5, 3]
+    assert sorted(spread(13)) == list(range(13))
+    spec = parse_spec({"vary": {"policy": ["greedy", "boltzmann"], "alpha": [0.1, 0.2, 0.3]}})
+    first = [p.task.params for p in spec.plan()[:3]]
+    assert {q["policy"] for q in first} == {"greedy", "boltzmann"}
+    assert {q["alpha"] for q in first} == {0.1, 0.2, 0.3}
+
+
+# --- crash-safe results, resume, same numbers everywhere -----------------------------------------
+
+
+def test_a_sigkilled_sweep_resumed_ends_with_exactly_the_uninterrupted_rows(tmp_path, reference):
+    spec_ref, expected = reference
+    spec = write(tmp_path, spec_ref.read_text())
+    out, db = tmp_path / "out", tmp_path / "out" / "sweep.sqlite"
+    command = [*FORAGE, "sweep", str(spec), "--out", str(out), "--workers", "2"]
+    proc = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, start_new_session=True)  # fmt: skip
+    try:
+        deadline = time.monotonic() + 120
+        while stored_tasks(db) < 4 and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.005)
+        os.kill(proc.pid, signal.SIGKILL)  # the sweep's own process, not its pool
+        proc.wait()
+        at_kill = stored_tasks(db)
+        if sys.platform == "linux":  # orphaned pool processes notice and exit by themselves
+            deadline = time.monotonic() + 30
+            while live_group_members(proc.pid) and time.monotonic() < deadline:
+                time.sleep(0.1)
+            assert not live_group_members(proc.pid), "pool processes outlived the sweep"
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert 0 < at_kill < TASKS, f"the kill should land mid-sweep ({at_kill} of {TASKS} stored)"
+    with contextlib.closing(sqlite3.connect(db)) as con:  # every stored task is whole
+        per_task = con.execute("SELECT COUNT(*) FROM runs GROUP BY task").fetchall()
+    assert per_task == [(10,)] * at_kill
+
+    resumed = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert resumed.returncode == 0, resumed.stderr
+    assert f"{at_kill} already stored, {TASKS - at_kill} to run" in resumed.stderr
+    assert export_text(out) == expected  # 2 processes, killed and resumed == 1 worker at once
+    runs = pd.read_csv(io.StringIO(expected))
+    assert len(runs) == TASKS * 10 and not runs.duplicated(["task", "run"]).any()
+
+    again = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0 and f"{TASKS} already stored, 0 to run" in again.stderr
+    assert export_text(out) == expected
+
+
+def test_a_dask_local_cluster_gives_the_same_export_as_local_processes(tmp_path, reference):
+    distributed = pytest.importorskip("distributed")
+    spec, expected = reference
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=False, protocol="tcp",
+        host="127.0.0.1", dashboard_address=None,
+    ) as cluster:  # fmt: skip
+        address = cluster.scheduler_address
+        assert address.startswith("tcp://127.0.0.1:")
+        code = main(["sweep", str(spec), "--out", str(tmp_path / "dask"), "--scheduler", address])
+    assert code == 0
+    assert export_text(tmp_path / "dask") == expected
+    with contextlib.closing(sqlite3.connect(tmp_path / "dask" / "sweep.sqlite")) as con:
+        session = con.execute("SELECT provenance FROM sessions").fetchone()[0]
+    assert address in session
+
+
+def test_export_is_tidy_csv_per_run_and_per_set(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["sweep", str(write(tmp_path, TINY)), "--out", str(out), "--workers", "1"]) == 0
+    capsys.readouterr()
+    assert main(["export", str(out)]) == 0
+    runs = pd.read_csv(io.StringIO(capsys.readouterr().out))
+    assert tuple(runs.columns) == EXPORT_COLUMNS == (*RUN_COLUMNS, "sweep", "task")
+    assert len(runs) == 2 * 2 * 2 and set(runs["seed"]) == {3, 4}
+    assert (runs["sweep"] == "tiny").all() and runs["global_t"].dtype == bool
+
+    assert main(["export", str(out), "--per-set", "-o", str(tmp_path / "sets.csv")]) == 0
+    sets = pd.read_csv(tmp_path / "sets.csv")
+    assert len(sets) == 2 and (sets["sets"] == 2).all() and (sets["n_runs"] == 4).all()
+    assert (sets["runs"] == 2).all() and set(PARAMETERS) <= set(sets.columns)
+    for metric in TABLE_METRICS:
+        for policy, row in sets.set_index("policy").iterrows():
+            mine = runs[runs["policy"] == policy]
+            assert row[f"{metric}_mean"] == pytest.approx(mine[metric].mean())
+        assert sets[f"{metric}_ci95"].notna().all()
+
+
+def test_metrics_in_the_sweep_file_choose_the_exported_metrics(tmp_path):
+    text = TINY.replace("seeds = [3, 4]", 'seeds = [3, 4]\nmetrics = ["reward", "pucks_home"]')
+    out = tmp_path / "out"
+    assert main(["sweep", str(write(tmp_path, text)), "--out", str(out), "--workers", "1"]) == 0
+    runs = export_frame(out)
+    assert {"reward", "pucks_home"} <= set(runs.columns)
+    assert not {"collisions", "exploration", "steps"} & set(runs.columns)
+    sets = export_frame(out, per="set")
+    assert list(sets.columns[-4:]) == ["reward_mean", "reward_ci95", "pucks_home_mean",
+                                       "pucks_home_ci95"]  # fmt: skip
+
+
+# --- bad input: one clear line, exit code 2, nothing touched -----------------------------------
+
+
+@pytest.mark.parametrize(
+    ("text", "words"),
+    [
+        ("[sweep\nseeds = 2\n", "not valid TOML"),
+        ("[vary]\nalpah = [0.1, 0.2]\n", "unknown parameter 'alpah' (did you mean 'alpha'?)"),
+        ("[fixed]\nrobotz = 3\n", "unknown parameter 'robotz'"),
+        ("[vary]\nalpha = { start = 0.3, stop = 0.1, step = 0.1 }\n", "is empty"),
+        ("[vary]\nalpha = []\n", "is empty"),
+        ("[vary]\nalpha = { start = 0.1, stop = 0.3, step = 0 }\n", "non-zero step"),
+        ('[sweep]\nseeds = "five"\n', "must be a count"),
+        ('[sweep]\nseeds = [1, "x"]\n', "seeds[1] = 'x' is not an integer"),
+        ("[sweep]\nseeds = [1, 1]\n", "lists 1 twice"),
+        ('[vary]\nepsilon = [0.1, "lots"]\n', "epsilon = 'lots' is not a valid float"),
+        (
+            "[vary]\nepsilon = [0.1, 1.5]\n",
+            "combination epsilon=1.5: epsilon = 1.5 is out of range",
+        ),
+        ('[fixed]\npolicy = "no-such"\n', "no-such"),
+        ("[sweeep]\nseeds = 2\n", "unknown table [sweeep]"),
+        ('[sweep]\nname = "a/b"\n', "must be letters"),
+    ],
+)
+def test_a_bad_sweep_file_is_one_clear_line_and_exit_2(tmp_path, capsys, text, words):
+    out = tmp_path / "out"
+    assert main(["sweep", str(write(tmp_path, text)), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("forage sweep: error: ")
+    assert words in err[0]
+    assert not out.exists()  # nothing written for a file that cannot run
+
+
+def test_spec_errors_are_value_errors_with_one_line():
+    with pytest.raises(SpecError, match="range start = 'a' is not a number"):
+        parse_spec({"vary": {"alpha": {"start": "a", "stop": 1, "step": 1}}})
+
+
+def _sweep_fails(capsys, args: list[str], words: str) -> None:
+    assert main(["sweep", *args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and words in err[0], err
+
+
+def test_an_output_folder_that_is_a_file_or_unwritable_is_refused(tmp_path, capsys):
+    spec = str(write(tmp_path, TINY))
+    afile = write(tmp_path, "precious", name="results")
+    _sweep_fails(capsys, [spec, "--out", str(afile)], "is a file, not a folder")
+    _sweep_fails(capsys, [spec, "--out", str(afile / "sub")], "cannot write to --out")
+    assert afile.read_text() == "precious"
+    if os.geteuid() != 0:  # root writes anywhere
+        locked = tmp_path / "locked"
+        locked.mkdir(mode=0o500)
+        try:
+            _sweep_fails(capsys, [spec, "--out", str(locked)], "cannot write to --out")
+        finally:
+            locked.chmod(0o700)
+
+
+def test_a_changed_sweep_file_over_old_results_is_refused_unless_forced(tmp_path, capsys):
+    spec, out = write(tmp_path, TINY), tmp_path / "out"
+    assert main(["sweep", str(spec), "--out", str(out), "--workers", "1"]) == 0
+    capsys.readouterr()
+    spec.write_text(TINY + "\n# a comment does not change the sweep\n")
+    assert main(["sweep", str(spec), "--out", str(out), "--workers", "1"]) == 0
+    assert "4 already stored, 0 to run" in capsys.readouterr().err
+    before = {p.name: digest(p) for p in out.iterdir()}
+    export = export_text(out)
+
+    spec.write_text(TINY.replace("steps_per_run = 200", "steps_per_run = 300"))
+    _sweep_fails(capsys, [str(spec), "--out", str(out)], "holds results of a different sweep")
+    _sweep_fails(capsys, [str(spec), "--out", str(out), "--engine", "mesa"], "different sweep")
+    spec.write_text(TINY)
+    _sweep_fails(capsys, [str(spec), "--out", str(out), "--engine", "mesa"], "'kernel' engine")
+    assert {p.name: digest(p) for p in out.iterdir()} == before  # untouched
+    assert export_text(out) == export
+
+    spec.write_text(TINY.replace("steps_per_run = 200", "steps_per_run = 300"))
+    assert main(["sweep", str(spec), "--out", str(out), "--workers", "1", "--force"]) == 0
+    runs = export_frame(out)
+    assert sorted(runs["steps_per_run"].unique()) == [200, 300] and len(runs) == 16
+
+
+def test_export_of_a_folder_without_results_is_one_clear_line(tmp_path, capsys):
+    assert main(["export", str(tmp_path)]) == 2
+    assert "holds no sweep results" in capsys.readouterr().err
+    assert main(["export", str(tmp_path / "missing")]) == 2
+    assert "is not a folder" in capsys.readouterr().err
+
+
+def test_scheduler_problems_are_one_clear_line_before_anything_is_written(tmp_path, capsys):
+    spec, out = str(write(tmp_path, TINY)), tmp_path / "out"
+    _sweep_fails(capsys, [spec, "--out", str(out), "--scheduler", "bogus://host:1"],
+                 "cannot reach the Dask scheduler at bogus://host:1")  # fmt: skip
+    _sweep_fails(capsys, [spec, "--out", str(out), "--scheduler", "tcp://127.0.0.1:1",
+                          "--workers", "2"], "not both")  # fmt: skip
+    _sweep_fails(capsys, [spec, "--out", str(out), "--workers", "0"], "must be at least 1")
+    assert not out.exists()
+
+
+def test_a_failing_task_is_not_stored_and_is_retried_on_resume(tmp_path, capsys, monkeypatch):
+    import model.sweeps
+
+    spec, out = str(write(tmp_path, TINY)), tmp_path / "out"
+    real = model.sweeps.run_task
+
+    def flaky(task):
+        if task.seed == 4 and task.params["policy"] == "fifo-list":
+            raise RuntimeError("boom")
+        return real(task)
+
+    monkeypatch.setattr(model.sweeps, "run_task", flaky)
+    assert main(["sweep", spec, "--out", str(out), "--workers", "1"]) == 1
+    err = capsys.readouterr().err
+    assert "1 task(s) failed" in err and "RuntimeError: boom" in err
+    assert len(export_frame(out)) == 3 * 2
+    monkeypatch.setattr(model.sweeps, "run_task", real)
+    assert main(["sweep", spec, "--out", str(out), "--workers", "1"]) == 0
+    assert "3 already stored, 1 to run" in capsys.readouterr().err
+    assert len(export_frame(out)) == 4 * 2
