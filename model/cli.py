@@ -161,7 +161,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     interrupted = False
     with _progress(len(tasks), "sets", "set") as bar:
         try:
-            for _, rows in run_tasks(tasks, workers=workers, progress=bar.update):
+            warm = policies if args.engine == "kernel" else ()
+            for _, rows in run_tasks(tasks, workers=workers, progress=bar.update, warm=warm):
                 frames.append(rows)
         except KeyboardInterrupt:
             interrupted = True

@@ -7,8 +7,11 @@ processes (or Dask workers) run them.
 
 from __future__ import annotations
 
+import itertools
 import multiprocessing
 import os
+import threading
+import time
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
@@ -72,37 +75,58 @@ def default_workers() -> int:
     return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1)
 
 
-def run_tasks(
-    tasks: list[SetTask],
+def exit_with_parent(parent: int) -> None:
+    """Pool initializer: end this worker when the process that started it is gone (SIGKILL)."""
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
+
+
+def run_tasks[T, R](
+    items: list[T],
+    fn: Callable[[T], R] = run_task,
     workers: int = 1,
     progress: Callable[[int], None] | None = None,
-) -> Iterator[tuple[SetTask, pd.DataFrame]]:
-    """Run tasks, yielding ``(task, rows)`` as each finishes (in completion order).
+    warm: Iterable[str] = (),
+) -> Iterator[tuple[T, R]]:
+    """``fn`` over ``items``, yielding ``(item, result)`` as each finishes.
 
-    ``workers`` > 1 uses that many processes (``spawn``: each loads the compiled kernel from
-    numba's cache). ``progress(1)`` is called after every task.
+    ``workers`` > 1 uses that many processes (``spawn``; each loads the compiled kernels of the
+    policies in ``warm`` from numba's cache, compiled here first). At most two items per worker
+    are in flight, so items start in the order given: an interrupted batch has covered the
+    first ones. ``progress(1)`` is called after every item.
     """
-    if workers <= 1 or len(tasks) <= 1:
-        for task in tasks:
-            rows = run_task(task)
+    if workers <= 1 or len(items) <= 1:
+        for item in items:
+            result = fn(item)
             if progress:
                 progress(1)
-            yield task, rows
+            yield item, result
         return
-    if any(t.engine == "kernel" for t in tasks):
-        warm_up(t.params.get("policy", "fifo-list") for t in tasks if t.engine == "kernel")
-    context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
-        pending = {pool.submit(run_task, task): task for task in tasks}
-        try:
-            while pending:
-                done, _ = wait(pending, return_when=FIRST_COMPLETED)
-                for future in done:
-                    task = pending.pop(future)
-                    rows = future.result()
-                    if progress:
-                        progress(1)
-                    yield task, rows
-        finally:
-            for future in pending:
-                future.cancel()
+    warm_up(warm)
+    pool = ProcessPoolExecutor(
+        workers,
+        mp_context=multiprocessing.get_context("spawn"),
+        initializer=exit_with_parent,
+        initargs=(os.getpid(),),
+    )
+    todo, pending = iter(items), {}
+    try:
+        while True:
+            for item in itertools.islice(todo, 2 * workers - len(pending)):
+                pending[pool.submit(fn, item)] = item
+            if not pending:
+                return
+            done, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for future in done:
+                item = pending.pop(future)
+                result = future.result()
+                if progress:
+                    progress(1)
+                yield item, result
+    finally:
+        pool.shutdown(wait=False, cancel_futures=True)

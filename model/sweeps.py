@@ -13,22 +13,19 @@ import hashlib
 import itertools
 import json
 import math
-import multiprocessing
 import os
 import socket
 import sqlite3
 import sys
-import threading
 import time
 from collections.abc import Iterator
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
 from typing import Any
 
 import pandas as pd
 
 from model.cli import CLIError, prepare_out
-from model.protocol import SetTask, default_workers, run_task, warm_up
+from model.protocol import SetTask, default_workers, run_task, run_tasks
 from model.results import (
     ID_COLUMNS,
     METRIC_COLUMNS,
@@ -61,47 +58,14 @@ def execute(task: SetTask) -> Result:
     return {"rows": rows, "started": started, "finished": now(), "host": socket.gethostname()}
 
 
+def execute_planned(p: Planned) -> Result:
+    return execute(p.task)
+
+
 def run_local(planned: list[Planned], workers: int) -> Iterator[tuple[Planned, Result]]:
-    """Run tasks here (``workers`` = 1) or in a pool of processes, yielding as they finish.
-
-    At most ``2 * workers`` tasks are in flight, so tasks start in the sweep's order.
-    """
-    if workers <= 1 or len(planned) <= 1:
-        for p in planned:
-            yield p, execute(p.task)
-        return
+    """Run tasks here (``workers`` = 1) or in a pool of processes, yielding as they finish."""
     kernel = [p.task.params["policy"] for p in planned if p.task.engine == "kernel"]
-    if kernel:
-        warm_up(kernel)  # compile once here; the pool's processes load numba's cache
-    pool = ProcessPoolExecutor(
-        workers,
-        mp_context=multiprocessing.get_context("spawn"),
-        initializer=exit_with_parent,
-        initargs=(os.getpid(),),
-    )
-    todo, pending = iter(planned), {}
-    try:
-        while True:
-            for p in itertools.islice(todo, 2 * workers - len(pending)):
-                pending[pool.submit(execute, p.task)] = p
-            if not pending:
-                return
-            done, _ = wait(pending, return_when=FIRST_COMPLETED)
-            for future in done:
-                yield pending.pop(future), future.result()
-    finally:
-        pool.shutdown(wait=False, cancel_futures=True)
-
-
-def exit_with_parent(parent: int) -> None:
-    """Pool initializer: end this worker when the sweep's process is gone (e.g. SIGKILLed)."""
-
-    def watch() -> None:
-        while os.getppid() == parent:
-            time.sleep(0.5)
-        os._exit(1)
-
-    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
+    return run_tasks(planned, fn=execute_planned, workers=workers, warm=kernel)
 
 
 def connect(address: str):
