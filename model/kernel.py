@@ -21,6 +21,7 @@ import pandas as pd
 from agents.policies import Policy, get_policy
 from model import rules
 from model.jit import specialise
+from model.results import METRIC_COLUMNS as RUN_METRICS
 from model.rules import (
     COLLISIONS,
     PUCKS_HOME,
@@ -34,14 +35,6 @@ from model.rules import (
 )
 from model.scenario import ForagingScenario, Layout, layout
 
-RUN_METRICS = (
-    "steps",
-    "pucks_home",
-    "collisions",
-    "exploration",
-    "cumulative_exploration",
-    "reward",
-)
 TRACE_FIELDS = ("x", "z", "g", "mode")
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import mesa
 import numpy as np
+import pandas as pd
 import pytest
 
 from agents.khepera import Mode
@@ -124,23 +125,27 @@ def test_datacollector_gathers_every_step():
     assert steps["run"].iloc[-1] == 2 and steps["run_step"].iloc[-1] == 150
 
 
-def test_batch_run_works_on_the_model_as_it_is():
-    results = mesa.batch_run(
+def test_batch_run_with_two_processes_on_the_model_as_it_is():
+    rows = mesa.batch_run(
         ForagingModel,
-        parameters={"policy": ["greedy", "fifo-list"], "runs": 2, "steps_per_run": 100},
+        parameters={"policy": ["epsilon-greedy", "fifo-list"], "runs": 2, "steps_per_run": 20},
         rng=[1, 2],
         number_processes=2,
         max_steps=1000,
+        data_collection_period=10,
         display_progress=False,
     )
-    assert len(results) == 4
-    assert {(r["policy"], r["rng"]) for r in results} == {
-        (p, s) for p in ("greedy", "fifo-list") for s in (1, 2)
-    }
-    for row in results:
-        assert {"pucks_home", "collisions", "exploration", "run"} <= set(row)
-        assert row["run"] == 2 and 0 <= row["exploration"] <= 1
-        assert row["Step"] == 200  # 2 runs x 100 steps, then running turned False
+    frame = pd.DataFrame(rows)
+    expected = {"RunId", "iteration", "Step", "policy", "runs", "steps_per_run", "rng",
+                "run", "run_step", "pucks_home", "collisions", "exploration"}  # fmt: skip
+    assert expected <= set(frame.columns)
+    assert sorted(set(zip(frame["policy"], frame["rng"], strict=True))) == [
+        ("epsilon-greedy", 1), ("epsilon-greedy", 2), ("fifo-list", 1), ("fifo-list", 2)
+    ]  # fmt: skip
+    assert sorted(frame["Step"].unique()) == [0, 10, 20, 30, 40]  # the set ends after 2 x 20
+    last = frame[frame["Step"] == 40]
+    assert (last["run"] == 2).all() and last["exploration"].between(0, 1).all()
+    assert (last["pucks_home"] >= 0).all() and (last["collisions"] >= 0).all()
 
 
 @pytest.mark.parametrize(

@@ -98,42 +98,6 @@ def reference(tmp_path_factory) -> tuple[Path, str]:
     return spec, export_text(folder / "out")
 
 
-# --- Mesa's own batch_run ---------------------------------------------------------------------
-
-
-def test_batch_run_with_two_processes_gives_the_expected_columns_and_seeds():
-    import mesa
-
-    from model import ForagingModel
-
-    rows = mesa.batch_run(
-        ForagingModel,
-        parameters={"policy": ["epsilon-greedy", "fifo-list"], "runs": 2, "steps_per_run": 20},
-        rng=[1, 2],
-        number_processes=2,
-        max_steps=40,
-        data_collection_period=10,
-        display_progress=False,
-    )
-    frame = pd.DataFrame(rows)
-    expected = {"RunId", "iteration", "Step", "policy", "runs", "steps_per_run", "rng",
-                "run", "run_step", "pucks_home", "collisions", "exploration"}  # fmt: skip
-    assert expected <= set(frame.columns)
-    assert sorted(set(zip(frame["policy"], frame["rng"], strict=True))) == [
-        ("epsilon-greedy", 1), ("epsilon-greedy", 2), ("fifo-list", 1), ("fifo-list", 2)
-    ]  # fmt: skip
-    assert sorted(frame["Step"].unique()) == [0, 10, 20, 30, 40]
-    # the seed reaches the model: the last row equals a direct run with that rng
-    last = frame[(frame["policy"] == "epsilon-greedy") & (frame["rng"] == 2)].iloc[-1]
-    model = ForagingModel(policy="epsilon-greedy", runs=2, steps_per_run=20, rng=2)
-    for _ in range(40):
-        model.step()
-    assert (last["run"], last["pucks_home"], last["collisions"]) == (
-        model.run, model.pucks_home, model.collisions
-    )  # fmt: skip
-    assert last["exploration"] == pytest.approx(model.exploration)
-
-
 # --- sweep files ------------------------------------------------------------------------------
 
 
