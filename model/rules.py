@@ -362,16 +362,6 @@ def merge_visited(visited, seen):
                 seen[x, z, g] = seen[x, z, g] or visited[x, z, g]
 
 
-@rule
-def pucks_on_floor(puck):
-    """Pucks still lying in the arena."""
-    count = 0
-    for x in range(puck.shape[0]):
-        for z in range(puck.shape[1]):
-            count += puck[x, z]
-    return count
-
-
 # --- one robot's step -----------------------------------------------------------------------
 
 

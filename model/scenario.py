@@ -173,8 +173,10 @@ _TYPES: dict[str, type] = {
     "map": str,
     "puck_placement": str,
     "global_t": bool,
-    **{k: int for k in ("runs", "steps_per_run", "robots", "pucks", "rmax_c", "n0", "n_min")},
-    "n_max": int,
+    **{
+        k: int
+        for k in ("runs", "steps_per_run", "robots", "pucks", "rmax_c", "n0", "n_min", "n_max")
+    },
 }
 
 

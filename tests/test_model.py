@@ -9,7 +9,7 @@ import pytest
 
 from agents.khepera import Mode
 from agents.policies import PAPER_POLICIES
-from model import ForagingModel, rules
+from model import ForagingModel
 from model.arena import Arena
 
 # One puck beside home, reachable: a random walker brings it home well within the limit.
@@ -204,4 +204,3 @@ def test_open_field_scales_and_places_every_robot():
     starts = arena.starts(1000, pucks=arena.puck_cells)
     assert len({tuple(c) for c in starts}) == 1000
     assert not arena.obstacle[starts[:, 0], starts[:, 1]].any()
-    assert rules.pucks_on_floor(np.zeros((3, 3), dtype=bool)) == 0
