@@ -2,18 +2,49 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
 
 APP = Path(__file__).resolve().parent / "app.py"
 
+#: Solara settings. Offline: the JS/CSS come from the solara-assets package (installed into the
+#: environment's share/solara/cdn, Solara's asset cache) and no telemetry is sent; with
+#: ``--no-check-version`` the server asks nothing of the internet. Values already set win.
+SERVER_ENV = {
+    "SOLARA_TELEMETRY_MIXPANEL_ENABLE": "False",
+    # a closed tab's session (and its model, which stops playing) ends after a minute, not 24 h
+    "SOLARA_KERNEL_CULL_TIMEOUT": "60s",
+}
+
+
+def server_command(port: int = 8765, host: str = "localhost") -> list[str]:
+    """The ``solara run`` command line that serves the app."""
+    return [
+        sys.executable,
+        "-m",
+        "solara",
+        "run",
+        str(APP),
+        "--port",
+        str(port),
+        "--host",
+        host,
+        "--production",
+        "--no-open",
+        "--no-check-version",
+    ]
+
+
+def server_env() -> dict[str, str]:
+    """The environment for the server: this one, with ``SERVER_ENV`` as defaults."""
+    return {**SERVER_ENV, **os.environ}
+
 
 def launch(port: int = 8765, host: str = "localhost") -> int:
     """Serve the app with ``solara run`` until interrupted; returns its exit code."""
-    command = [sys.executable, "-m", "solara", "run", str(APP), "--port", str(port),
-               "--host", host]  # fmt: skip
     try:
-        return subprocess.call(command)
+        return subprocess.call(server_command(port, host), env=server_env())
     except KeyboardInterrupt:
         return 0
