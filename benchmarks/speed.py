@@ -25,11 +25,10 @@ import numpy as np
 
 from agents.policies import PAPER_POLICIES
 from model import ForagingModel
-from model import scenario as scenarios
 from model.arena import Arena
 from model.kernel import simulate_set
 from model.protocol import warm_up
-from model.scenario import ForagingScenario
+from model.scenario import ForagingScenario, register_arena
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -38,38 +37,36 @@ def robot_steps(frame, robots: int) -> int:
     return int(frame["steps"].sum()) * robots
 
 
+def kernel_rate(scenario: ForagingScenario, seed: int, repeats: int = 3):
+    """Best-of-``repeats`` robot-steps per second of the kernel on one set, and its runs."""
+    best = math.inf
+    for _ in range(repeats):
+        start = time.perf_counter()
+        result = simulate_set(scenario, seed)
+        best = min(best, time.perf_counter() - start)
+    return robot_steps(result.runs, scenario.robots) / best, result.runs
+
+
 def drivers(runs: int, steps: int, seed: int = 2013) -> list[dict]:
-    """Mesa driver vs kernel per policy on the default scenario, identical sets."""
+    """Mesa driver vs kernel per policy on the default scenario, identical sets; and the kernel
+    alone on the paper's set (40 runs of up to 30,000 steps)."""
     rows = []
     for policy in PAPER_POLICIES:
         scenario = ForagingScenario(policy=policy, runs=runs, steps_per_run=steps)
         warm_up([policy])
-        ForagingModel(
-            scenario=ForagingScenario(rng=seed, policy=policy, runs=1, steps_per_run=5)
-        ).run_set()
+        ForagingModel(policy=policy, runs=1, steps_per_run=5, rng=seed).run_set()
         model = ForagingModel(scenario=ForagingScenario(rng=seed, **scenario.params()))
         start = time.perf_counter()
         mesa_runs = model.run_set()
-        mesa_rate = robot_steps(mesa_runs, scenario.robots) / (time.perf_counter() - start)
-        best = math.inf
-        for _ in range(5):
-            start = time.perf_counter()
-            result = simulate_set(scenario, seed)
-            best = min(best, time.perf_counter() - start)
-        if not result.runs.equals(mesa_runs):  # the same work, or the comparison means nothing
+        mesa = robot_steps(mesa_runs, scenario.robots) / (time.perf_counter() - start)
+        kernel, kernel_runs = kernel_rate(scenario, seed)
+        if not kernel_runs.equals(mesa_runs):  # the same work, or the comparison means nothing
             raise SystemExit(f"{policy}: the drivers disagree")
-        kernel_rate = robot_steps(result.runs, scenario.robots) / best
-        rows.append(
-            {
-                "policy": policy,
-                "mesa": mesa_rate,
-                "kernel": kernel_rate,
-                "ratio": kernel_rate / mesa_rate,
-            }
-        )
+        paper, _ = kernel_rate(ForagingScenario(policy=policy), seed, repeats=1)
+        rows.append({"policy": policy, "mesa": mesa, "kernel": kernel, "paper_set": paper})
         print(
-            f"  {policy:22s} mesa {mesa_rate / 1e3:8.1f} k/s   kernel {kernel_rate / 1e6:6.2f}"
-            f" M/s   x{kernel_rate / mesa_rate:6.0f}",
+            f"| {policy} | {mesa / 1e3:.1f} k | {kernel / 1e6:.2f} M | x{kernel / mesa:.0f} "
+            f"| {paper / 1e6:.2f} M |",
             flush=True,
         )
     return rows
@@ -140,8 +137,9 @@ def scaling(density: float = 0.1, budget: int = 6_000_000) -> list[dict]:
         height = round(n / density / width)
         pucks = max(2, n // 2)
         name = f"bench-{n}"
-        scenarios._ARENAS[name] = Arena.open_field(
-            width, height, home=max(1, width // 10), pucks=pucks, spread_starts=n
+        register_arena(
+            name,
+            Arena.open_field(width, height, home=max(1, width // 10), pucks=pucks, spread_starts=n),
         )
         steps = 4000
         runs = max(1, budget // (n * steps))
@@ -159,7 +157,7 @@ def scaling(density: float = 0.1, budget: int = 6_000_000) -> list[dict]:
 
 def thousand_robots() -> float:
     """1,000 robots, 100 x 100 cells, 500 pucks, starting at home and around it."""
-    scenarios._ARENAS["bench-1000"] = Arena.open_field(100, 100, home=10, pucks=500)
+    register_arena("bench-1000", Arena.open_field(100, 100, home=10, pucks=500))
     scenario = ForagingScenario(
         policy="fifo-list", map="bench-1000", robots=1000, pucks=500, runs=1, steps_per_run=5000
     )
@@ -183,13 +181,18 @@ def main() -> None:
         f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
         f"Python {platform.python_version()}, numpy {np.__version__}"
     )
-    print("Mesa driver vs compiled kernel, default scenario, same seed and sets:")
-    rows = drivers(runs=1 if args.quick else 2, steps=3000 if args.quick else 30_000)
-    kernel = sorted(r["kernel"] for r in rows)
-    ratio = sorted(r["ratio"] for r in rows)
+    runs, steps = (2, 3000) if args.quick else (5, 30_000)
+    print("Robot-steps per second on one core, default scenario, seed 2013: the Mesa driver")
+    print(f"and the kernel on the same set ({runs} runs x up to {steps} steps); the kernel alone")
+    print("on the paper's set (40 runs x up to 30,000 steps).\n")
+    print("| policy | Mesa driver | kernel | ratio | kernel, paper's set |")
+    print("|---|---|---|---|---|")
+    rows = drivers(runs=runs, steps=steps)
+    median = {k: float(np.median([r[k] for r in rows])) for k in ("mesa", "kernel", "paper_set")}
+    ratio = float(np.median([r["kernel"] / r["mesa"] for r in rows]))
     print(
-        f"  median kernel {kernel[len(kernel) // 2] / 1e6:.2f} M robot-steps/s on one core; "
-        f"median ratio x{ratio[len(ratio) // 2]:.0f}"
+        f"| median | {median['mesa'] / 1e3:.1f} k | {median['kernel'] / 1e6:.2f} M "
+        f"| x{ratio:.0f} | {median['paper_set'] / 1e6:.2f} M |\n"
     )
     print("Scaling at constant density (10% of cells hold a robot), fifo-list:")
     scale = scaling(budget=1_500_000 if args.quick else 6_000_000)

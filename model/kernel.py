@@ -178,10 +178,16 @@ def simulate_set(
         scenario.runs, scenario.steps_per_run, scenario.global_t, np.random.default_rng(seed),
         q, table, memory, metrics, trace, trace_every, *work,
     )  # fmt: skip
-    frame = pd.DataFrame(metrics, columns=list(RUN_METRICS))
-    frame.insert(0, "run", np.arange(1, scenario.runs + 1))
-    for col in ("steps", "pucks_home", "collisions"):
-        frame[col] = frame[col].astype(np.int64)
+    whole = ("steps", "pucks_home", "collisions")
+    frame = pd.DataFrame(
+        {
+            "run": np.arange(1, scenario.runs + 1),
+            **{
+                name: metrics[:, k].astype(np.int64) if name in whole else metrics[:, k]
+                for k, name in enumerate(RUN_METRICS)
+            },
+        }
+    )
     steps_done = int(frame["steps"].sum())
     kept = steps_done // trace_every if trace_every > 0 else 0
     return SetResult(frame, q, table, memory, trace[:kept])

@@ -142,6 +142,16 @@ class Layout:
 _ARENAS: dict[str, Arena] = {}
 
 
+def register_arena(name: str, arena: Arena) -> None:
+    """Make an arena built in code (e.g. ``Arena.open_field``) available as ``map=name``.
+
+    It lives in this process only: worker processes and Dask workers load maps from files.
+    """
+    _ARENAS[name] = arena
+    for key in [k for k in _LAYOUTS if k[0] == name]:
+        del _LAYOUTS[key]
+
+
 def arena_for(spec: str) -> Arena:
     """Load (once per process) the arena a scenario names."""
     if spec not in _ARENAS:
@@ -149,9 +159,25 @@ def arena_for(spec: str) -> Arena:
     return _ARENAS[spec]
 
 
+_LAYOUTS: dict[tuple, Layout] = {}
+
+
 def layout(scenario: ForagingScenario, arena: Arena | None = None) -> Layout:
-    """Start cells and puck cells for ``scenario`` on its arena (or on ``arena``)."""
-    arena = arena or arena_for(scenario.map)
+    """Start cells and puck cells for ``scenario`` on its arena (or on ``arena``).
+
+    Computed once per process for each map and count of robots and pucks; treat the arrays as
+    read-only.
+    """
+    key = (scenario.map, scenario.robots, scenario.pucks, scenario.puck_placement)
+    if arena is None and key in _LAYOUTS:
+        return _LAYOUTS[key]
+    where = _layout(scenario, arena or arena_for(scenario.map))
+    if arena is None:
+        _LAYOUTS[key] = where
+    return where
+
+
+def _layout(scenario: ForagingScenario, arena: Arena) -> Layout:
     fixed = arena.fixed_pucks(scenario.pucks)
     starts = arena.starts(scenario.robots, pucks=fixed)
     start_set = {tuple(c) for c in starts}

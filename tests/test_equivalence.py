@@ -69,3 +69,18 @@ def test_different_seeds_give_different_trajectories():
     b = simulate_set(scenario, 2, trace_every=10)
     assert not np.array_equal(a.trace, b.trace)
     assert np.array_equal(a.trace, simulate_set(scenario, 1, trace_every=10).trace)
+
+
+def test_a_large_swarm_on_a_generated_arena_agrees_too():
+    """Fifty robots: repulsion scans the grid (not every robot) in both drivers."""
+    from model.arena import Arena
+    from model.scenario import register_arena
+
+    register_arena("test-open-30", Arena.open_field(30, 30, home=4, pucks=40, spread_starts=50))
+    model = ForagingModel(policy="adaptive-pursuit", map="test-open-30", robots=50, pucks=40,
+                          runs=2, steps_per_run=300, rng=8, collect_steps=False)  # fmt: skip
+    trace = mesa_trajectory(model)
+    result = simulate_set(model.scenario, 8, trace_every=EVERY)
+    assert model.runs_frame().equals(result.runs)
+    assert np.array_equal(model.q, result.q)
+    assert np.array_equal(trace, result.trace)
