@@ -19,6 +19,9 @@ from pathlib import Path
 from typing import Any
 
 import numba
+from llvmlite import ir
+from numba.core import cgutils
+from numba.extending import intrinsic
 
 _ROOT = Path(__file__).resolve().parent.parent
 _RULEBOOK = [*sorted((_ROOT / "model").glob("*.py")), *sorted((_ROOT / "agents").rglob("*.py"))]
@@ -96,3 +99,20 @@ def specialise(
     namespace = {**fn.__globals__, **globals_}
     options = {**_OPTIONS, "inline": "always"} if inline else _OPTIONS
     return numba.njit(cache=cacheable, **options)(_copy(fn, qualname, namespace))
+
+
+@intrinsic
+def prefetch(typingctx, array, index):
+    """``prefetch(array, i)``: hint the CPU to fetch ``array.flat[i]`` (a C-contiguous array)
+    into its caches (LLVM's ``llvm.prefetch``: read, high locality). No effect on results."""
+
+    def codegen(context, builder, signature, args):
+        data = context.make_array(signature.args[0])(context, builder, args[0]).data
+        address = builder.bitcast(builder.gep(data, [args[1]]), ir.IntType(8).as_pointer())
+        i32 = ir.IntType(32)
+        kind = ir.FunctionType(ir.VoidType(), [address.type, i32, i32, i32])
+        function = cgutils.get_or_insert_function(builder.module, kind, "llvm.prefetch.p0")
+        builder.call(function, [address, i32(0), i32(3), i32(1)])
+        return context.get_dummy_value()
+
+    return numba.types.void(array, index), codegen

@@ -20,7 +20,7 @@ import pandas as pd
 
 from agents.policies import Policy, get_policy
 from model import rules
-from model.jit import specialise
+from model.jit import prefetch, rule, specialise
 from model.results import METRIC_COLUMNS as RUN_METRICS
 from model.rules import (
     COLLISIONS,
@@ -36,6 +36,25 @@ from model.rules import (
 from model.scenario import ForagingScenario, Layout, layout
 
 TRACE_FIELDS = ("x", "z", "g", "mode")
+
+
+@rule
+def warm_neighbourhood(q, j, x, z, g):
+    """Ask the CPU to fetch robot j's Q rows of the four cells it may move to next.
+
+    A hint, no effect on results: with a thousand robots the Q-tables outgrow the caches, and
+    fetching the next robot's rows while this one steps hides the memory latency.
+    """
+    width, height = q.shape[1], q.shape[2]
+    row = (((j * width + x) * height + z) * 2 + g) * 4  # flat index of Q[j, x, z, g, 0]
+    if z + 1 < height:
+        prefetch(q, row + 8)
+    if z > 0:
+        prefetch(q, row - 8)
+    if x + 1 < width:
+        prefetch(q, row + height * 8)
+    if x > 0:
+        prefetch(q, row - height * 8)
 
 
 def run_set(
@@ -57,6 +76,7 @@ def run_set(
     seen[:, :, :] = False
     set_step = 0
     traced = 0
+    large = q.size > 1 << 20  # Q-tables beyond the caches: fetch the next robot's rows early
     for run in range(runs):
         reset_world(
             puck, occupant, visited, tally, pos, puck_cells, floor_cells, pool, n_pucks, starts, rng
@@ -72,6 +92,9 @@ def run_set(
             activation_order(order, rng)
             for k in range(n):
                 i = order[k]
+                if large and k + 1 < n:
+                    j = order[k + 1]
+                    warm_neighbourhood(q, j, pos[j, 0], pos[j, 1], carrying[j])
                 _, _, g, m, r, _, _ = robot_step(
                     i, carrying[i], mode[i], q, table, memory, params, physics,
                     obstacle, home, puck, occupant, pos, visited, tally, t, rng,
