@@ -131,13 +131,14 @@ def table1_markdown(table: pd.DataFrame, note: str = "") -> str:
     """Table I as Markdown: ours (mean +- 95% CI) beside the paper's."""
 
     def cell(mean: float, half: float, percent: bool = False) -> str:
-        scale, fmt = (100.0, "{:.1f}%") if percent else (1.0, "{:.2f}")
         if pd.isna(mean):
             return "-"
-        text = fmt.format(mean * scale)
+        scale, unit = (100.0, "%") if percent else (1.0, "")
+        digits = 1 if percent else 2
+        text = f"{mean * scale:.{digits}f}"
         if not pd.isna(half):
-            text += " ± " + (fmt.format(half * scale).rstrip("%"))
-        return text
+            text += f" ± {half * scale:.{digits}f}"
+        return text + unit
 
     lines = [
         "| policy | pucks (ours) | pucks (paper) | collisions (ours) | collisions (paper) "

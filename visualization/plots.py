@@ -34,21 +34,24 @@ def table1_figure(table: pd.DataFrame, path: Path) -> None:
         ax.invert_yaxis()
         ax.set_xlabel(LABELS[metric])
         ax.grid(axis="x", alpha=0.3)
-    axes[0].legend(loc="lower right", fontsize="small")
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=2, frameon=False)
+    fig.get_layout_engine().set(rect=(0, 0.07, 1, 0.93))
     fig.suptitle("Table I: this model beside Yogeswaran et al. (2013)")
     fig.savefig(path, dpi=120)
     plt.close(fig)
 
 
 def learning_curves_figure(runs: pd.DataFrame, path: Path) -> None:
-    """Pucks, collisions and exploration by run number within a set, one line per policy."""
-    curves = runs.groupby(["policy", "run"], sort=False)[list(LABELS)].mean().reset_index()
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.5), constrained_layout=True)
-    for ax, metric in zip(axes, LABELS, strict=True):
+    """Pucks, collisions, exploration and run length by run number, one line per policy."""
+    panels = {**LABELS, "steps": "steps the run lasted"}
+    curves = runs.groupby(["policy", "run"], sort=False)[list(panels)].mean().reset_index()
+    fig, axes = plt.subplots(1, 4, figsize=(19, 4.5), constrained_layout=True)
+    for ax, metric in zip(axes, panels, strict=True):
         for policy, group in curves.groupby("policy", sort=False):
             ax.plot(group["run"], group[metric], label=policy, linewidth=1.4)
         ax.set_xlabel("run within the set")
-        ax.set_ylabel(LABELS[metric])
+        ax.set_ylabel(panels[metric])
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize="small", ncol=2)
     sets = runs.groupby("policy")["set"].nunique().max()
