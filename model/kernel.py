@@ -133,10 +133,13 @@ class Engine:
     run_set: Any
 
 
-@cache
 def engine(policy: type[Policy] | str) -> Engine:
-    """Compile (or load from numba's cache) the drivers for one policy."""
-    policy = get_policy(policy)
+    """Compile (or load from numba's cache) the drivers for one policy (a class or its name)."""
+    return _engine(get_policy(policy))
+
+
+@cache
+def _engine(policy: type[Policy]) -> Engine:
     bound = {
         "policy_choose": policy.choose,
         "policy_learn": policy.learn,

@@ -79,7 +79,7 @@ class ForagingModel(mesa.Model):
         self.tables, self.memories = self.policy.new_state(scenario, width, height, robots=n)
         self.positions = np.zeros((n, 2), dtype=np.int64)  # robots' cells, kept by the rules
         self.robots = [Khepera(self, i) for i in range(n)]
-        self._order = np.arange(scenario.robots)
+        self._order = np.arange(n)
         self._pool = np.zeros(len(self.where.floor_cells), dtype=np.int64)
         self.run = 1
         self.run_step = 0
@@ -91,9 +91,9 @@ class ForagingModel(mesa.Model):
             model_reporters={
                 "run": "run",
                 "run_step": "run_step",
-                "pucks_home": lambda m: int(m.tally[rules.PUCKS_HOME]),
-                "collisions": lambda m: int(m.tally[rules.COLLISIONS]),
-                "exploration": lambda m: m.exploration,
+                "pucks_home": "pucks_home",
+                "collisions": "collisions",
+                "exploration": "exploration",
             },
             tables={"runs": ["run", *RUN_METRICS]},
         )
