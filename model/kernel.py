@@ -23,17 +23,14 @@ from model import rules
 from model.jit import prefetch, rule, specialise
 from model.results import METRIC_COLUMNS as RUN_METRICS
 from model.rules import (
-    COLLISIONS,
-    PUCKS_HOME,
     SEARCHING,
     activation_order,
-    exploration,
-    merge_visited,
+    close_run,
     policy_clock,
     reset_world,
     run_over,
 )
-from model.scenario import ForagingScenario, Layout, layout
+from model.scenario import ForagingScenario, layout
 
 TRACE_FIELDS = ("x", "z", "g", "mode")
 
@@ -111,13 +108,7 @@ def run_set(
                     trace[traced, i, 2] = carrying[i]
                     trace[traced, i, 3] = mode[i]
                 traced += 1
-        merge_visited(visited, seen)
-        metrics[run, 0] = run_step
-        metrics[run, 1] = tally[PUCKS_HOME]
-        metrics[run, 2] = tally[COLLISIONS]
-        metrics[run, 3] = exploration(visited, n_states)
-        metrics[run, 4] = exploration(seen, n_states)
-        metrics[run, 5] = total
+        close_run(metrics[run], run_step, tally, visited, seen, n_states, total)
 
 
 # Bound per policy by ``engine``; the names exist here so that the module reads (and lints) whole.
@@ -170,13 +161,12 @@ def simulate_set(
     scenario: ForagingScenario,
     seed: int,
     trace_every: int = 0,
-    where: Layout | None = None,
 ) -> SetResult:
     """Run one set of ``scenario`` on the compiled kernel with ``np.random.default_rng(seed)``.
 
     ``trace_every`` > 0 records every robot's (x, z, G, mode) every so many steps of the set.
     """
-    where = where or layout(scenario)
+    where = layout(scenario)
     arena = where.arena
     policy = get_policy(scenario.policy)
     n = scenario.robots

@@ -121,8 +121,11 @@ class ForagingModel(mesa.Model):
         self.run_reward = 0.0
 
     def _end_run(self) -> None:
-        rules.merge_visited(self.visited, self.seen)
-        self.datacollector.add_table_row("runs", self.run_summary())
+        row = np.zeros(len(RUN_METRICS))
+        rules.close_run(row, self.run_step, self.tally, self.visited, self.seen,
+                        self.arena.n_states, self.run_reward)  # fmt: skip
+        metrics = dict(zip(RUN_METRICS, row.tolist(), strict=True))
+        self.datacollector.add_table_row("runs", {"run": self.run, **metrics})
         if self.run >= self.scenario.runs:
             self.running = False
             return
@@ -160,20 +163,6 @@ class ForagingModel(mesa.Model):
     @property
     def collisions(self) -> int:
         return int(self.tally[rules.COLLISIONS])
-
-    def run_summary(self) -> dict[str, float]:
-        """The current run's row of the per-run table."""
-        return {
-            "run": self.run,
-            "steps": self.run_step,
-            "pucks_home": self.pucks_home,
-            "collisions": self.collisions,
-            "exploration": self.exploration,
-            "cumulative_exploration": float(
-                rules.exploration(self.seen | self.visited, self.arena.n_states)
-            ),
-            "reward": self.run_reward,
-        }
 
     def runs_frame(self) -> pd.DataFrame:
         """One row per finished run: ``run`` and ``RUN_METRICS``."""

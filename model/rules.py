@@ -362,6 +362,22 @@ def merge_visited(visited, seen):
                 seen[x, z, g] = seen[x, z, g] or visited[x, z, g]
 
 
+@rule
+def close_run(row, run_step, tally, visited, seen, n_states, total_reward):
+    """End a run: fold its visits into the set's, write its metrics into ``row``.
+
+    ``row`` gets, in ``model.results.METRIC_COLUMNS`` order: steps, pucks home, collisions,
+    exploration, cumulative exploration, the summed reward of all robots.
+    """
+    merge_visited(visited, seen)
+    row[0] = run_step
+    row[1] = tally[PUCKS_HOME]
+    row[2] = tally[COLLISIONS]
+    row[3] = exploration(visited, n_states)
+    row[4] = exploration(seen, n_states)
+    row[5] = total_reward
+
+
 # --- one robot's step -----------------------------------------------------------------------
 
 

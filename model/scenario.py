@@ -162,19 +162,16 @@ def arena_for(spec: str) -> Arena:
 _LAYOUTS: dict[tuple, Layout] = {}
 
 
-def layout(scenario: ForagingScenario, arena: Arena | None = None) -> Layout:
-    """Start cells and puck cells for ``scenario`` on its arena (or on ``arena``).
+def layout(scenario: ForagingScenario) -> Layout:
+    """Start cells and puck cells for ``scenario`` on its arena.
 
     Computed once per process for each map and count of robots and pucks; treat the arrays as
     read-only.
     """
     key = (scenario.map, scenario.robots, scenario.pucks, scenario.puck_placement)
-    if arena is None and key in _LAYOUTS:
-        return _LAYOUTS[key]
-    where = _layout(scenario, arena or arena_for(scenario.map))
-    if arena is None:
-        _LAYOUTS[key] = where
-    return where
+    if key not in _LAYOUTS:
+        _LAYOUTS[key] = _layout(scenario, arena_for(scenario.map))
+    return _LAYOUTS[key]
 
 
 def _layout(scenario: ForagingScenario, arena: Arena) -> Layout:

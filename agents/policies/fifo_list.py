@@ -10,21 +10,42 @@ ALL_ACTIONS = 0b1111
 SIZE, COUNT, HEAD, SLOTS = 0, 1, 2, 3
 
 
+Z_BITS = 20  # a key packs (x, z, G) as x | z | G with 20 bits for z
+
+
 @rule
 def state_key(x, z, g):
     """One integer for a state (x, z, G), so that the list compares one number per entry."""
-    return (x << 21) | (z << 1) | g
+    return (x << (Z_BITS + 1)) | (z << 1) | g
+
+
+@rule
+def key_state(key):
+    """The state (x, z, G) of a key: the inverse of ``state_key``."""
+    return key >> (Z_BITS + 1), (key >> 1) & ((1 << Z_BITS) - 1), key & 1
+
+
+@rule
+def listed_count(memory):
+    """How many states the list holds now: the N_t newest, or fewer early in a run."""
+    return min(memory[SIZE], memory[COUNT])
+
+
+@rule
+def recent_key(memory, k):
+    """The key of the k-th most recently visited state (k = 0: the newest)."""
+    slot = memory[HEAD] - 1 - k
+    if slot < 0:
+        slot += memory.shape[0] - SLOTS
+    return memory[SLOTS + slot]
 
 
 @rule
 def listed_actions(memory, k0, k1, k2, k3):
     """Bit mask of the actions whose resulting state (by key) is among the last N_t visited."""
-    capacity = memory.shape[0] - SLOTS
-    slot = memory[HEAD]
     mask = 0
-    for _ in range(min(memory[SIZE], memory[COUNT])):
-        slot = slot - 1 if slot > 0 else capacity - 1
-        key = memory[SLOTS + slot]
+    for k in range(listed_count(memory)):
+        key = recent_key(memory, k)
         if key == k0:
             mask |= 1
         if key == k1:
@@ -65,10 +86,8 @@ class FifoList(Policy):
     @classmethod
     def listed_states(cls, memory):
         """The tabu list, newest first: the last N_t states pushed."""
-        capacity = len(memory) - SLOTS
-        span = min(int(memory[SIZE]), int(memory[COUNT]))
-        keys = [int(memory[SLOTS + (int(memory[HEAD]) - 1 - k) % capacity]) for k in range(span)]
-        return [(key >> 21, (key >> 1) & (2**20 - 1), key & 1) for key in keys]
+        keys = [recent_key(memory, k) for k in range(listed_count(memory))]
+        return [tuple(int(v) for v in key_state(key)) for key in keys]
 
     @staticmethod
     @rule
