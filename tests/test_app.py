@@ -14,7 +14,7 @@ solara = pytest.importorskip("solara")
 
 from visualization.app import ForageApp, Page  # noqa: E402
 from visualization.arena import OVERLAYS, ArenaRenderer, DrawnLayer, View  # noqa: E402
-from visualization.charts import learning_figure, run_figure, run_series  # noqa: E402
+from visualization.charts import RunFigure, learning_figure, run_series  # noqa: E402
 from visualization.session import DEFAULTS, AppModel, build_scenario, problem  # noqa: E402
 
 SMALL = {**DEFAULTS, "steps_per_run": 60, "runs": 3}
@@ -188,7 +188,7 @@ def test_figures_follow_the_model() -> None:
     for _ in range(4):
         model.step()
     assert len(run_series(model)["run_step"]) == 4  # run 2 only
-    assert list(run_figure(model).axes[0].lines[0].get_xdata()) == [1, 2, 3, 4]
+    assert list(RunFigure().update(model).axes[0].lines[0].get_xdata()) == [1, 2, 3, 4]
     pucks = learning_figure(model).axes[1].lines[0].get_ydata()
     assert list(pucks) == list(model.runs_frame()["pucks_home"])
 

@@ -79,11 +79,6 @@ class RunFigure:
         return self.figure
 
 
-def run_figure(model: ForagingModel) -> Figure:
-    """The current run of ``model`` on a new figure."""
-    return RunFigure().update(model)
-
-
 def learning_figure(model: ForagingModel) -> Figure:
     """One point per finished run: how learning changes runs as the set goes on."""
     table = _rows(model.datacollector.tables["runs"])
