@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from swarm_forage.agents.policies import Policy, get_policy, register, unregister
@@ -174,3 +175,30 @@ def test_the_drivers_agree_on_other_worlds(policy, setting):
     scenario = ForagingScenario(policy=policy, runs=2, steps_per_run=1500, **setting)
     result = compare(scenario, seed=9)
     assert result.identical, result.mismatches
+
+
+def test_the_calibrated_world_is_the_literal_layout_with_the_studys_unknowns():
+    literal, calibrated = (rasterise(load_world(name), 100) for name in ("literal", "calibrated"))
+    for name in ("obstacle", "home", "puck_cells", "start_cells"):
+        assert np.array_equal(getattr(literal, name), getattr(calibrated, name)), name
+    scenario = ForagingScenario(world="calibrated")
+    assert (scenario.move_steps, scenario.cell_mm) == (32, 100)
+    assert (scenario.repulsion_scope, scenario.puck_placement, scenario.global_t) == (
+        "searching",
+        "fixed",
+        False,
+    )
+
+
+def test_reproduce_runs_on_the_calibrated_world_and_records_it(tmp_path):
+    out = tmp_path / "rep"
+    args = ["reproduce", "--world", "calibrated", "--sets", "2", "--runs", "2", "--steps", "640"]
+    assert main([*args, "--workers", "1", "--policies", "fifo-list", "--out", str(out)]) == 0
+    runs = pd.read_csv(out / "runs.csv")
+    assert set(runs["world"]) == {"calibrated"}
+    # 640 time-steps at 32 per cell move: 20 decisions per robot and run
+    assert (runs["steps"] <= 640).all() and len(runs) == 4
+    literal = tmp_path / "lit"
+    args[2] = "literal"
+    assert main([*args, "--workers", "1", "--policies", "fifo-list", "--out", str(literal)]) == 0
+    assert not pd.read_csv(literal / "runs.csv")["collisions"].equals(runs["collisions"])

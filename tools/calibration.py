@@ -1,7 +1,7 @@
 """The calibration study: which world, if any, reproduces the paper's Table I?
 
     python tools/calibration.py run     # the sweeps (resumable): calibration, held out, sensitivity
-    python tools/calibration.py report    # docs/calibration.md and docs/figures/calibration-*.png
+    python tools/calibration.py report  # docs/calibration-summary.json, the figure, the tables
 
 1. ``forage sweep calibration`` (``data/sweeps/calibration.toml``, root seed 2013): 168 worlds
    x 8 learning policies x 10 sets of the paper's protocol, scored with ``forage score``.
@@ -182,7 +182,7 @@ def heatmaps(table: pd.DataFrame, path: Path) -> None:
     from matplotlib.figure import Figure
 
     measures = list(dict.fromkeys(table["measure_exploration"]))
-    fig = Figure(figsize=(4.2 * len(measures) / 2, 7.4), layout="constrained")
+    fig = Figure(figsize=(4.2 * len(measures) / 2, 4.6), layout="constrained")
     axes = fig.subplots(2, math.ceil(len(measures) / 2), squeeze=False).ravel()
     moves = sorted(table["move_steps"].unique())
     cells = sorted(table["cell_mm"].unique(), reverse=True)
@@ -251,7 +251,7 @@ def table_beside_paper(folder: Path, measure: str) -> str:
         lines.append(
             f"| {policy} | {_cell(r, 'pucks_home')} | {_ref(p, 'pucks_home')} "
             f"| {_cell(r, 'collisions')} | {_ref(p, 'collisions')} "
-            f"| {_cell(r, measure, 100, 1)}% | {_ref(p, 'exploration', 100, 1)}% |"
+            f"| {_cell(r, measure, 100, 1)}% | {_ref(p, 'exploration', 100, 1, '%')} |"
         )
     return "\n".join(lines)
 
@@ -261,10 +261,12 @@ def _cell(row: pd.Series, name: str, scale: float = 1.0, digits: int = 2) -> str
     return f"{mean:.{digits}f} ± {half:.{digits}f}"
 
 
-def _ref(row: pd.Series | None, name: str, scale: float = 1.0, digits: int = 2) -> str:
+def _ref(
+    row: pd.Series | None, name: str, scale: float = 1.0, digits: int = 2, unit: str = ""
+) -> str:
     if row is None or pd.isna(row[name]):
         return "-"
-    return f"{row[name] * scale:.{digits}f}"
+    return f"{row[name] * scale:.{digits}f}{unit}"
 
 
 def sensitivity_table() -> pd.DataFrame:
@@ -320,7 +322,7 @@ def report(args: argparse.Namespace) -> None:
         "robustness": robustness(table).to_dict("records"),
         "sensitivity": sensitivity_table().to_dict("records"),
     }
-    out = RESULTS / "calibration-summary.json"
+    out = DOCS / "calibration-summary.json"
     out.write_text(json.dumps(summary, indent=2, default=str))
     print(f"wrote {out} and {FIGURES / 'calibration-heatmaps.png'}")
     for label in held_out:
