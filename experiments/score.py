@@ -87,7 +87,16 @@ def load_results(path: Path | str) -> pd.DataFrame:
         raise UsageError(f"{path}: the results have no {missing[0]!r} column")
     if frame.empty:
         raise UsageError(f"{path}: the results hold no runs")
+    _policy_names(frame, f"{path}: the results")
     return frame
+
+
+def _policy_names(table: pd.DataFrame, what: str) -> None:
+    """Every row names its policy; names are compared as text."""
+    unnamed = table.index[table["policy"].isna()]
+    if len(unnamed):
+        raise UsageError(f"{what} have a row without a policy (row {unnamed[0] + 1})")
+    table["policy"] = table["policy"].astype(str)
 
 
 def _read_csv(path: Path) -> pd.DataFrame:
@@ -116,6 +125,10 @@ def load_reference(path: Path | str | None) -> pd.DataFrame:
     for column in columns:
         if not pd.api.types.is_numeric_dtype(table[column]):
             raise UsageError(f"the reference table's column {column!r} is not numeric")
+    _policy_names(table, f"the reference table {path}")
+    twice = table["policy"][table["policy"].duplicated()]
+    if len(twice):
+        raise UsageError(f"the reference table {path} lists policy {twice.iloc[0]!r} twice")
     return table.set_index("policy")
 
 

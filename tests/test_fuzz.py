@@ -2,7 +2,8 @@
 never a partial output file that looks complete. Hypothesis generates map files (random text
 and bytes, wrong encodings, empty rows, large sizes), sweep files (random TOML structures,
 wrong types, empty lists, unknown keys), ``--param`` strings, and store files for ``forage
-export`` (truncated, corrupted or foreign SQLite)."""
+export`` (truncated, corrupted or foreign SQLite), and results and reference tables for ``forage
+score`` (truncated, edited cells, random bytes, other encodings)."""
 
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ import tempfile
 from pathlib import Path
 
 import pytest
-from hypothesis import given, settings
+from hypothesis import event, given, settings
 from hypothesis import strategies as st
 
 from swarm_forage.cli import main, parse_params
@@ -262,3 +263,77 @@ def test_a_store_that_is_a_folder_or_empty_is_refused(tmp_path, capsys):
     (tmp_path / "sweep.sqlite").write_bytes(b"")
     code, err = run_cli(capsys, ["export", str(tmp_path)])
     assert_one_line_or_success(code, err, "export")
+
+
+# --- forage score: results and reference tables -------------------------------------------------
+
+SCORE_RUNS = "policy,set,seed,run,pucks_home,collisions\n" + "".join(
+    f"{p},{s},{100 + s},1,{v + 0.1 * s},{2 * v - 0.1 * s}\n"
+    for p, v in (("A", 9.0), ("B", 5.0), ("C", 2.0))
+    for s in range(1, 5)
+)
+SCORE_REFERENCE = "policy,pucks_home,collisions\nA,10,8\nB,5,4\nC,2.5,2\n"
+CSV_PIECES = st.sampled_from(
+    [
+        ",",
+        "\n",
+        "\r\n",
+        '"',
+        "A",
+        "B",
+        "x",
+        "1",
+        "-1",
+        "nan",
+        "inf",
+        "1e309",
+        "policy",
+        "set",
+        "seed",
+        "run",
+        "pucks_home",
+        "collisions",
+        "",
+        " ",
+        "\x00",
+        "é",
+    ]
+)
+
+
+def one_cell(text: str, row: int, column: int, value: str) -> bytes:
+    rows = [line.split(",") for line in text.splitlines()]
+    row %= len(rows)
+    rows[row][column % len(rows[row])] = value
+    return "\n".join(",".join(cells) for cells in rows).encode()
+
+
+def edited_csv(text: str) -> st.SearchStrategy[bytes]:
+    """A valid CSV unchanged, with one cell rewritten, truncated, with a line replaced by random
+    pieces, as random bytes, or in another encoding."""
+    lines = text.splitlines(keepends=True)
+    cell = st.sampled_from(["", "nan", "inf", "-inf", "-1", "0", "1e309", "x", "A", "9" * 30])
+    return st.one_of(
+        st.just(text.encode()),
+        st.builds(one_cell, st.just(text), st.integers(0, 99), st.integers(0, 9), cell),
+        st.integers(0, len(text)).map(lambda cut: text[:cut].encode()),
+        st.tuples(st.integers(0, len(lines) - 1), st.lists(CSV_PIECES, max_size=8)).map(
+            lambda e: "".join([*lines[: e[0]], "".join(e[1]) + "\n", *lines[e[0] + 1 :]]).encode()
+        ),
+        st.binary(max_size=200),
+        st.sampled_from(["utf-16", "latin-1"]).map(lambda enc: text.replace("A", "Ä").encode(enc)),
+    )
+
+
+@settings(max_examples=80)
+@given(results=edited_csv(SCORE_RUNS), reference=edited_csv(SCORE_REFERENCE))
+def test_any_results_and_reference_score_or_are_refused_in_one_line(capsys, results, reference):
+    with tempfile.TemporaryDirectory() as folder:
+        out = Path(folder)
+        (out / "runs.csv").write_bytes(results)
+        (out / "ref.csv").write_bytes(reference)
+        code, err = run_cli(capsys, ["score", str(out), "--against", str(out / "ref.csv")])
+        event(f"exit code {code}")
+        assert_one_line_or_success(code, err, "score")
+        if code != 0:
+            assert not (out / "scores.csv").exists()

@@ -92,6 +92,9 @@ def test_holm_adjusts_step_down():
         ("policy,pucks_home\nA,1\nB,2\nD,3\n", "no runs of 'D'"),
         ("pucks_home\n1\n2\n", "has no 'policy' column"),
         ("policy,pucks_home\nA,many\nB,2\n", "is not numeric"),
+        # found by the fuzzer: a duplicated row made every lookup a Series (a traceback)
+        ("policy,pucks_home,collisions\nA,1,8\nA,4,5\n", "lists policy 'A' twice"),
+        ("policy,pucks_home,collisions\nA,1,8\n,4,5\n", "have a row without a policy (row 2)"),
     ],
 )
 def test_bad_reference_tables_get_one_line_and_exit_code_2(
@@ -112,6 +115,11 @@ def test_malformed_results_get_one_line_and_exit_code_2(tmp_path, capsys):
     bad.write_text("policy,set\nA,1\n")
     assert main(["score", str(bad)]) == 2
     assert "no 'seed' column" in capsys.readouterr().err
+    runs = runs_frame()
+    runs.loc[3, "policy"] = None  # found by the fuzzer: a traceback (KeyError 'nan')
+    runs.to_csv(bad, index=False)
+    assert main(["score", str(bad)]) == 2
+    assert "have a row without a policy (row 4)" in capsys.readouterr().err
 
 
 def test_score_writes_scores_csv_and_prints_the_best(tmp_path, capsys):
