@@ -659,3 +659,73 @@ def test_range_checks_at_the_open_and_closed_ends_and_past_64_bits():
         with pytest.raises(ValueError, match="whole numbers of at most 9223372036854775807"):
             PARAMETERS["n_min"].check(huge)
     runs.check(2**63 - 1)
+
+
+# --- what a sample of mutants left alive (tools/mutation.sh) ------------------------------------
+
+
+def test_repulsion_folds_the_west_distance_by_its_difference():
+    # (5, 5) from a robot at (2, 6): moving west to (4, 5) leaves 2^2 + 1^2 (5 XOR 6 = 3 would
+    # give 2^2 + 3^2), the other three directions 9, 13 and 17
+    big = 1 << 40
+    assert rules._nearer((big,) * 4, 5, 5, 2, 6) == (9, 13, 17, 5)
+
+
+def test_robot_zero_blocks_its_cell_as_any_robot_does():
+    b = Bench(5, 4, robots=2)
+    grid = rules.cells(b.sim.world, b.sim.floor)
+    b.place(0, 1, 3)
+    assert rules.blocked(grid, 1, 3) and not rules.blocked(grid, 3, 1)
+
+
+def test_a_plain_move_counts_no_pickup_and_no_delivery():
+    b = Bench(5, 5, robots=1, events=4)
+    b.place(0, 2, 2)
+    m = rules.act.py_func(b.sim, 0, EAST, False)
+    assert (m.event, m.nx, m.nz) == (rules.MOVED, 3, 2)
+    assert (b.tally[PICKUPS], b.tally[PUCKS_HOME], b.tally[COLLISIONS]) == (0, 0, 0)
+    assert b.sim.swarm.mode[0] == rules.SEARCHING and b.sim.log.count[0] == 0
+
+
+def test_repulsion_can_force_the_first_action_north():
+    b = Bench(robots=2)
+    b.place(1, 5, 3)  # below: repulsion sends robot 0 north, against its preference
+    b.place(0, 5, 5)
+    b.prefer(0, SOUTH)
+    step = b.step()
+    assert step.a == NORTH and NORTH == 0
+
+
+def test_resetting_the_world_puts_each_robot_on_its_own_start():
+    b = Bench(6, 6, robots=2)
+    b.sim.world.starts[:] = [[1, 4], [3, 2]]
+    b.place(0, 5, 5)
+    rules.reset_world(b.sim, np.random.default_rng(3))
+    assert b.pos.tolist() == [[1, 4], [3, 2]]
+    assert b.occupant[1, 4] == 0 and b.occupant[3, 2] == 1 and b.occupant[5, 5] == -1
+
+
+def test_policy_gauge_is_the_runs_mean_report_over_all_robots():
+    b = Bench(4, 4, robots=3)
+    b.sim.swarm.gauge[:] = [[10.0, 2.0], [6.0, 2.0], [0.0, 0.0]]
+    assert metrics.policy_gauge(b.sim) == 4.0  # (10 + 6) / (2 + 2)
+    b.sim.swarm.gauge[:] = 0.0
+    assert math.isnan(metrics.policy_gauge(b.sim))
+
+
+def test_metrics_are_found_by_name():
+    assert metrics.get_metric("collisions").name == "collisions"
+    with pytest.raises(ValueError, match="unknown metric 'nope'"):
+        metrics.get_metric("nope")
+
+
+def test_parameter_values_print_as_a_person_writes_them():
+    from swarm_forage.model.params import _num
+
+    assert (_num(3), _num(2.0), _num(0.25), _num(1e20), _num(-7.5)) == (
+        "3",
+        "2",
+        "0.25",
+        "1e+20",
+        "-7.5",
+    )
