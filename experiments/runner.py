@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import sys
+from contextlib import nullcontext
 from pathlib import Path
 from typing import Any
 
 import pandas as pd
 
+from swarm_forage.experiments.figures import trajectory_figure
+from swarm_forage.experiments.observe import observe_set
 from swarm_forage.experiments.output import CsvStream, check_room, prepare_out, write_json
 from swarm_forage.experiments.plugins import absolute, load_plugins
 from swarm_forage.experiments.protocol import SetTask, check_seed, row_sizes, stream_task
@@ -31,8 +34,10 @@ def run_set(
     engine: str = "kernel",
     out: Path | None = None,
     plugins: tuple[str, ...] = (),
+    events: bool = False,
 ) -> tuple[pd.DataFrame, Path]:
-    """Run one set (fresh Q-tables, then ``runs`` runs) and write ``runs.csv`` to ``out``.
+    """Run one set (fresh Q-tables, then ``runs`` runs) and write ``runs.csv`` to ``out``, with
+    ``trajectory.png`` (and ``events.csv`` when ``events``): see ``record_set``.
 
     Rows are streamed to ``runs.csv`` as runs finish, so memory does not grow with ``runs``;
     the table returned holds every run of a set of up to ``2 * SHOWN`` runs, else the first
@@ -53,6 +58,7 @@ def run_set(
     line, _ = row_sizes(task)
     check_room(out, line * scenario.runs, f"runs.csv of {scenario.runs} runs")
     rows = stream_set(task, out / "runs.csv")
+    record_set(scenario, seed, rows, out, events)
     write_json(
         out / "provenance.json",
         provenance(
@@ -62,6 +68,7 @@ def run_set(
             plugins=plugins,
             reachable_cells=where.n_cells,
             unreachable_cells=where.unreachable,
+            trajectory_engine="kernel",
         ),
     )
     return rows, out
@@ -76,6 +83,7 @@ def stream_set(task: SetTask, path: Path) -> pd.DataFrame:
 
     runs = task.params["runs"]
     head = tail = pd.DataFrame()
+    steps = 0
     with (
         tqdm(total=runs, desc=f"{task.params['policy']} set", unit="run", file=sys.stderr) as bar,
         CsvStream(path) as csv,
@@ -84,6 +92,7 @@ def stream_set(task: SetTask, path: Path) -> pd.DataFrame:
             for rows in stream_task(task):
                 csv.write(rows)
                 bar.update(len(rows))
+                steps += int(rows["steps"].sum())
                 if len(head) < SHOWN:
                     head = pd.concat([head, rows.iloc[: SHOWN - len(head)]], ignore_index=True)
                 tail = pd.concat([tail, rows], ignore_index=True).iloc[-SHOWN:]
@@ -95,4 +104,20 @@ def stream_set(task: SetTask, path: Path) -> pd.DataFrame:
     first = head.iloc[: max(0, runs - len(tail))]  # a short set: no row twice
     frame = pd.concat([first, tail], ignore_index=True)
     frame.attrs["runs"] = runs
+    frame.attrs["steps"] = steps  # time-steps of all its runs
     return frame
+
+
+def record_set(
+    scenario: ForagingScenario, seed: int, rows: pd.DataFrame, out: Path, events: bool
+) -> None:
+    """``trajectory.png`` (and, with ``events``, ``events.csv``) of the set just run, from the
+    kernel (the same trajectory whichever engine ran it, which the runs' count and total steps
+    confirm), streamed like ``runs.csv``."""
+    with CsvStream(out / "events.csv") if events else nullcontext() as log:
+        seen = observe_set(scenario, seed, log.write if log else None)
+        if (seen.runs, seen.steps) != (rows.attrs["runs"], rows.attrs["steps"]):
+            raise RuntimeError(
+                "the kernel's trajectory of this set disagrees with the engine's runs"
+            )
+    trajectory_figure(seen, f"{scenario.policy}, seed {seed}", out / "trajectory.png")

@@ -54,11 +54,46 @@ def cmd_run(args: argparse.Namespace) -> int:
     ):
         if value is not None:
             params[key] = value
-    rows, out = run_set(params, args.seed, args.engine, args.out, tuple(args.plugin))
+    rows, out = run_set(params, args.seed, args.engine, args.out, tuple(args.plugin), args.events)
     print(rows[shown()].to_string(index=False))
     if len(rows) < rows.attrs.get("runs", len(rows)):
         print(f"(the first and last runs of {rows.attrs['runs']}; runs.csv has every one)")
-    print(f"wrote {out / 'runs.csv'}")
+    written = ["runs.csv", "trajectory.png", *(["events.csv"] if args.events else [])]
+    print(f"wrote {', '.join(str(out / name) for name in written)}")
+    return 0
+
+
+def cmd_record(args: argparse.Namespace) -> int:
+    from swarm_forage.visualization.record import Plan, parse_runs, record
+    from swarm_forage.visualization.scene import View
+
+    params = parse_params(args.param, args.plugin)
+    for key, value in (
+        ("policy", args.policy),
+        ("steps_per_run", args.steps),
+        ("map", args.map),
+        ("world", args.world),
+    ):
+        if value is not None:
+            params[key] = value
+    plan = Plan(
+        params,
+        args.seed,
+        parse_runs(args.runs),
+        layout="side-by-side" if args.side_by_side else "sequence",
+        versus=args.versus,
+        every=args.every,
+        view=View(args.overlay, args.robot),
+        engine=args.engine,
+        cell=args.cell,
+    )
+    done = record(plan, args.output, fps=args.fps)
+    h, w, _ = done.shape
+    print(
+        f"wrote {done.path}: {done.frames} frames of {w} x {h} at {done.fps:g} frames/s "
+        f"({done.frames / done.fps:.1f} s) in {done.seconds:.1f} s; encoding "
+        f"{done.encode_rate:.0f} frames/s"
+    )
     return 0
 
 
@@ -166,8 +201,33 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--seed", type=int, default=0, help="the set's seed (default 0)")
     run.add_argument("--map", help="a text map (name in data/maps/ or a file) for the layout")
     run.add_argument("--world", help="a world (name in data/worlds/ or a file; default literal)")
+    run.add_argument(
+        "--events", action="store_true", help="also write events.csv (run, step, robot, kind, x, z)"
+    )
     common(run)
     run.set_defaults(func=cmd_run)
+
+    rec = sub.add_parser("record", help="chosen runs of one set as a video (MP4 or GIF)")
+    rec.add_argument("--runs", required=True, help="runs to record, e.g. 1,40 (1-based)")
+    rec.add_argument("-o", "--output", type=Path, required=True, help="video file: .mp4 or .gif")
+    rec.add_argument("--policy", help="learning policy (default fifo-list)")
+    rec.add_argument("--seed", type=int, default=0, help="the set's seed (default 0)")
+    rec.add_argument("--steps", type=int, help="step limit of a run (default 30000)")
+    rec.add_argument("--map", help="a text map (name in data/maps/ or a file) for the layout")
+    rec.add_argument("--world", help="a world (name in data/worlds/ or a file; default literal)")
+    rec.add_argument("--side-by-side", action="store_true", help="the chosen runs side by side")
+    rec.add_argument("--versus", metavar="POLICY", help="another policy's set beside this one")
+    rec.add_argument("--every", type=int, default=5, help="time-steps between frames (default 5)")
+    rec.add_argument("--fps", type=float, default=30.0, help="frames a second (default 30)")
+    rec.add_argument(
+        "--overlay", default="none", help="none, max-q-0, max-q-1, visited or tabu (default none)"
+    )
+    rec.add_argument("--robot", type=int, default=0, help="the robot an overlay is about")
+    rec.add_argument("--cell", type=int, default=16, help="pixels a cell (default 16)")
+    rec.add_argument("--param", action="append", default=[], metavar="KEY=VALUE", help="as run")
+    rec.add_argument("--plugin", action="append", default=[], metavar="MODULE_OR_FILE")
+    rec.add_argument("--engine", choices=ENGINES, default="kernel", help="as run (default kernel)")
+    rec.set_defaults(func=cmd_record)
 
     rep = sub.add_parser("reproduce", help="the paper's protocol and Table I")
     rep.add_argument("--sets", type=int, help="sets per policy (default 10)")

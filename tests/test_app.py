@@ -2,22 +2,48 @@
 
 from __future__ import annotations
 
+import gc
+import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 import ipyvuetify as v
-import ipywidgets as widgets
 import numpy as np
 import pytest
 
 solara = pytest.importorskip("solara")
 
+from swarm_forage.model.model import ForagingModel  # noqa: E402
+from swarm_forage.visualization import charts  # noqa: E402
 from swarm_forage.visualization.app import ForageApp, Page  # noqa: E402
-from swarm_forage.visualization.arena import OVERLAYS, ArenaRenderer, DrawnLayer, View  # noqa: E402
-from swarm_forage.visualization.charts import RunFigure, learning_figure, run_series  # noqa: E402
-from swarm_forage.visualization.session import DEFAULTS, AppModel, build_scenario, problem  # noqa: E402
+from swarm_forage.visualization.live import FrameView, Painter, Timings  # noqa: E402
+from swarm_forage.visualization.overlays import OVERLAYS  # noqa: E402
+from swarm_forage.visualization.scene import View  # noqa: E402
+from swarm_forage.visualization.session import (  # noqa: E402
+    DEFAULTS,
+    AppModel,
+    build_scenario,
+    live_models,
+    problem,
+)
 
 SMALL = {**DEFAULTS, "steps_per_run": 60, "runs": 3}
+
+
+def wait_for(condition: Callable[[], bool], seconds: float = 60) -> None:
+    """Until ``condition()`` holds (play and skip run in threads); a widget not there yet is
+    a condition not met yet."""
+    deadline = time.monotonic() + seconds
+    while True:
+        try:
+            if condition():
+                return
+        except ValueError:  # rc.find: the page is being redrawn
+            pass
+        if time.monotonic() > deadline:
+            raise AssertionError("timed out waiting for the app")
+        time.sleep(0.02)
 
 
 @dataclass
@@ -33,45 +59,75 @@ class Rendered:
     def field(self, kind: type, label: str) -> Any:
         return self.rc.find(kind, label=label).widget
 
-    def text(self) -> str:
-        return " ".join(str(w.children) for w in self.rc.find(v.Html).widgets)
-
-    def images(self) -> list[bytes]:
-        return [w.value for w in self.rc.find(widgets.Image).widgets]
-
     @property
-    def overlay(self) -> DrawnLayer:
-        return self.model.value.grid._mesa_property_layers["overlay"]
+    def frame(self) -> FrameView:
+        return self.rc.find(FrameView).widget
 
 
 @pytest.fixture
 def app() -> Rendered:
     settings = solara.reactive(dict(SMALL))
     view = solara.reactive(View())
-    model = solara.reactive(AppModel(settings, view))
+    model = solara.reactive(AppModel(SMALL))
     page = solara.AppLayout(children=[ForageApp(model, settings, view)])
     _, rc = solara.render(page, handle_error=False)
-    return Rendered(model, settings, view, rc)
+    yield Rendered(model, settings, view, rc)
+    rc.close()
 
 
-def test_step_advances_the_model(app: Rendered) -> None:
+def test_step_advances_the_model_and_the_frame_shows_it(app: Rendered) -> None:
     first = app.model.value
+    before = app.frame.arena, app.frame.run_chart
     for _ in range(3):
         app.button("Step").click()
-    assert app.model.value is first
-    assert first.run_step == 3
-    assert len(run_series(first)["run_step"]) == 4  # the start row and three steps
-    app.rc.find(v.Html, children=["Run 1/3 · step 3"]).assert_single()
+    assert app.model.value is first and first.run_step == 3
+    assert app.frame.card_lines[1] == "Run 1/3 · step 3"
+    assert app.frame.arena != before[0] and app.frame.run_chart != before[1]
+    assert app.frame.arena.startswith("data:image/")
+    assert len(first.series.steps) == 4  # the start and three steps
 
 
-def test_step_redraws_the_arena_and_the_run_plot(app: Rendered) -> None:
-    before = app.images()
-    assert len(before) == 3  # arena, the run step by step, learning curves
+def test_steps_per_frame_sets_how_far_a_step_goes(app: Rendered) -> None:
+    app.field(v.Select, "steps per frame").v_model = 20
     app.button("Step").click()
-    after = app.images()
-    assert sum(a != b for a, b in zip(before, after, strict=True)) == 2  # not the run table
-    app.button("Skip to end of run").click()
-    assert all(a != b for a, b in zip(after, app.images(), strict=True))
+    assert app.model.value.run_step == 20
+    assert app.frame.card_lines[1] == "Run 1/3 · step 20"
+
+
+def test_play_runs_until_paused_and_reports_its_speed(app: Rendered) -> None:
+    app.field(v.Select, "steps per frame").v_model = 2
+    app.button("▶").click()
+    wait_for(lambda: app.model.value.set_step >= 30)
+    app.button("❚❚").click()
+    step = app.model.value.set_step
+    time.sleep(0.3)
+    assert app.model.value.set_step == step  # paused
+    assert "frames/s" in app.frame.speed_text and "per frame: model" in app.frame.speed_text
+    wait_for(lambda: app.frame.card_lines[1].endswith(f"step {app.model.value.run_step}"))
+
+
+def test_play_stops_at_the_end_of_the_set(app: Rendered) -> None:
+    app.field(v.Select, "steps per frame").v_model = 50
+    app.button("▶").click()
+    wait_for(lambda: not app.model.value.running)
+    wait_for(lambda: app.button("▶").disabled)
+    assert "set done" in app.frame.card_lines[0]
+    assert "3 of 3 runs finished" in app.frame.learning
+
+
+def test_the_run_card_and_the_arena_show_the_same_step(app: Rendered) -> None:
+    """A frame is read once: the card's step is the step the arena was drawn at."""
+    painter = Painter()
+    model = AppModel(SMALL)
+    model.advance(17)
+    frame = painter.take(model, View())
+    assert frame.lines[1] == "Run 1/3 · step 17" and frame.step == 17
+    from swarm_forage.visualization.scene import Scene
+
+    arena, _ = Scene(model.sim, model.engine, 20).arena(model.sim, View())
+    from swarm_forage.visualization import picture
+
+    assert frame.arena == picture.encode(arena, "webp")
 
 
 def test_reset_builds_a_model_with_the_chosen_policy(app: Rendered) -> None:
@@ -82,13 +138,12 @@ def test_reset_builds_a_model_with_the_chosen_policy(app: Rendered) -> None:
     app.button("Step").click()
     app.button("Reset").click()
     new = app.model.value
-    assert new is not old
-    assert new.scenario.policy == "epsilon-greedy"
-    assert type(new.policy).__name__ == "type" and new.policy.NAME == "epsilon-greedy"
+    assert new is not old and not old.running  # the old model steps no more
+    assert new.scenario.policy == "epsilon-greedy" and new.policy.NAME == "epsilon-greedy"
     assert new.run_step == 0 and new.scenario.steps_per_run == 60
-    assert new.drawing is not None  # the new model waits for the page's drawing too
+    assert app.frame.card_lines[0].startswith("epsilon-greedy on map literal")
     app.button("Step").click()
-    assert new.run_step == 1  # the controller steps the new model
+    assert new.run_step == 1
 
 
 def test_policy_parameters_and_seed_reach_the_model(app: Rendered) -> None:
@@ -105,52 +160,58 @@ def test_policy_parameters_and_seed_reach_the_model(app: Rendered) -> None:
     assert isinstance(s.rng, int)
 
 
-def test_bad_settings_show_an_error_and_reset_keeps_the_last_valid(app: Rendered) -> None:
-    seed = app.field(v.TextField, "seed")
-    seed.v_model = "forty-two"
-    seed.fire_event("keyup.enter", {})
-    assert "seed = 'forty-two' is not an integer" in app.rc.find(v.Alert).widget.children[0]
+def test_bad_settings_show_the_message_and_the_model_plays_on(app: Rendered) -> None:
+    app.button("▶").click()
+    n0 = app.field(v.TextField, "N0 (initial list size)")
+    n0.v_model = "20"
+    n0.fire_event("keyup.enter", {})
+    message = app.rc.find(v.Alert).widget.children[0]
+    assert message.startswith("n0 = 20 must lie in [n_min, n_max] = [2, 15]")
+    playing = app.model.value
+    step = playing.set_step
+    wait_for(lambda: playing.set_step > step)  # still playing, undisturbed
+    app.button("❚❚").click()
     app.button("Reset").click()
-    assert app.model.value.scenario.rng == 42
+    assert app.model.value.scenario.n0 == 7  # the last valid settings
 
 
-def test_overlays_toggle_and_are_computed_only_when_shown(app: Rendered) -> None:
+def test_overlays_change_the_arena_and_follow_the_policy(app: Rendered) -> None:
     for _ in range(5):
         app.button("Step").click()
-    m = app.model.value
-    assert not app.overlay.shown and not app.overlay.data.any()
-    app.field(v.Select, "overlay").v_model = OVERLAYS["visited"]
-    assert app.view.value.overlay == "visited" and app.overlay.shown
-    np.testing.assert_array_equal(app.overlay.data, m.visited.sum(axis=2))
-    app.field(v.Select, "overlay").v_model = OVERLAYS["max-q-1"]
+    plain = app.frame.arena
+    app.field(v.Select, "overlay").v_model = OVERLAYS["max-q-0"]
+    assert app.view.value == View("max-q-0", 0)
+    assert app.frame.arena != plain and "robot 0" in app.frame.overlay_note
     app.field(v.Select, "robot").v_model = 2
-    assert app.view.value == View("max-q-1", 2) and app.overlay.shown
-    assert "robot 2: max Q from 0.0 (dark) to " in app.text()
-    free = ~m.obstacle
-    np.testing.assert_array_equal(app.overlay.data[free], m.robots[2].max_q(1)[free])
-    app.field(v.Select, "overlay").v_model = OVERLAYS["tabu"]
-    listed = m.robots[2].listed_states()
-    assert listed and app.overlay.data.sum() == len(listed)
-    app.field(v.Select, "overlay").v_model = OVERLAYS["none"]
-    assert not app.overlay.shown
-
-
-def test_tabu_overlay_is_offered_for_fifo_list_only(app: Rendered) -> None:
+    assert app.view.value == View("max-q-0", 2) and "robot 2" in app.frame.overlay_note
     assert OVERLAYS["tabu"] in app.field(v.Select, "overlay").items
+    app.field(v.Select, "overlay").v_model = OVERLAYS["tabu"]
     app.field(v.Select, "policy").v_model = "greedy"
     app.button("Reset").click()
     assert OVERLAYS["tabu"] not in app.field(v.Select, "overlay").items
+    assert app.field(v.Select, "overlay").v_model == "none"  # greedy keeps no tabu list
+    assert app.frame.overlay_note == ""
 
 
 def test_skip_to_end_of_run_records_the_run(app: Rendered) -> None:
-    app.button("Skip to end of run").click()
+    skip = lambda: app.button("Skip to end of run")  # noqa: E731
+    skip().click()
     m = app.model.value
-    assert m.run == 2 and m.run_step == 0
+    wait_for(lambda: m.run == 2 and app.frame.card_lines[1] == "Run 2/3 · step 0")
     assert list(m.runs_frame()["run"]) == [1]
-    for _ in range(2):
-        app.button("Skip to end of run").click()
-    assert not m.running
-    assert app.button("Skip to end of run").disabled
+    assert "1 of 3 runs finished" in app.frame.learning
+    for run in (3, None):
+        wait_for(lambda: not skip().disabled)  # skipping runs in a thread: the button waits
+        skip().click()
+        wait_for(lambda r=run: m.run == r if r else not m.running)
+    wait_for(lambda: skip().disabled)
+    assert list(m.runs_frame()["run"]) == [1, 2, 3]
+
+
+def test_closing_the_page_stops_the_model(app: Rendered) -> None:
+    app.button("Step").click()
+    app.rc.close()  # what Solara does when a tab's session ends
+    assert not app.model.value.running
 
 
 def _titles(widget: Any) -> list[str]:
@@ -162,57 +223,93 @@ def _titles(widget: Any) -> list[str]:
     return found
 
 
-def test_closing_the_page_stops_the_model(app: Rendered) -> None:
-    app.button("Reset").click()
-    app.button("Step").click()
-    app.rc.close()  # what Solara does when a tab's session ends
-    assert not app.model.value.running
-
-
-def test_sidebar_puts_mesa_controls_first(app: Rendered) -> None:
-    labels = _titles(app.rc.find(v.NavigationDrawer).widget)
-    assert labels.index("Controls") < labels.index("Run") < labels.index("Scenario")
+def test_the_sidebar_has_controls_view_and_scenario_and_nothing_empty(app: Rendered) -> None:
+    assert _titles(app.rc.find(v.NavigationDrawer).widget) == ["Controls", "View", "Scenario"]
 
 
 def test_each_page_builds_its_own_model() -> None:
     first = solara.render(solara.AppLayout(children=[Page()]), handle_error=False)[1]
     second = solara.render(solara.AppLayout(children=[Page()]), handle_error=False)[1]
     first.find(v.Btn, children=["Step"]).widget.click()
-    first.find(v.Html, children=["Run 1/40 · step 1"]).assert_single()
-    second.find(v.Html, children=["Run 1/40 · step 0"]).assert_single()
+    assert first.find(FrameView).widget.card_lines[1] == "Run 1/40 · step 1"
+    assert second.find(FrameView).widget.card_lines[1] == "Run 1/40 · step 0"
+    for rc in (first, second):
+        rc.close()
 
 
-def test_figures_follow_the_model() -> None:
-    model = AppModel(SMALL)
-    model.finish_run()
-    for _ in range(4):
-        model.step()
-    assert len(run_series(model)["run_step"]) == 4  # run 2 only
-    assert list(RunFigure().update(model).axes[0].lines[0].get_xdata()) == [1, 2, 3, 4]
-    pucks = learning_figure(model).axes[1].lines[0].get_ydata()
-    assert list(pucks) == list(model.runs_frame()["pucks_home"])
+def test_closed_pages_free_their_models() -> None:
+    gc.collect()
+    before = live_models()
+    pages = [solara.render(solara.AppLayout(children=[Page()]), handle_error=False)[1]]
+    pages.append(solara.render(solara.AppLayout(children=[Page()]), handle_error=False)[1])
+    assert live_models() == before + 2
+    for rc in pages:
+        rc.close()
+    del pages, rc
+    gc.collect()
+    assert live_models() == before
 
 
-def test_renderer_draws_robots_by_mode_and_the_floor() -> None:
-    model = AppModel(SMALL)
-    renderer = ArenaRenderer(model)
-    assert len(renderer.canvas.collections) == len({r.mode for r in model.robots})
-    (image,) = renderer.canvas.images  # the floor; no overlay shown
-    x, z = model.where.puck_cells[0]
-    assert image.get_array()[z, x] == 3  # a puck (the image is indexed [z, x])
-    renderer.post_process(renderer.canvas)
-    assert {t.get_text() for t in renderer.canvas.get_legend().get_texts()} >= {
-        "searching",
-        "grabbing",
-        "homing",
-        "depositing",
-        "carrying a puck",
-        "puck",
-        "home",
+def test_the_run_series_is_what_the_datacollector_records() -> None:
+    """The app's cheap per-step record equals the Mesa DataCollector's for the same seed."""
+    app_model = AppModel(SMALL)
+    reference = ForagingModel(scenario=build_scenario(SMALL))
+    for _ in range(75):  # into the second run
+        app_model.step()
+        reference.step()
+    rows = reference.datacollector.get_model_vars_dataframe()
+    current = rows[rows["run"] == reference.run]
+    assert app_model.run == reference.run == 2
+    assert app_model.series.steps[0] == 0  # the run's start, which the DataCollector skips
+    np.testing.assert_array_equal(app_model.series.steps[1:], current["run_step"])
+    for name in charts.within_run():
+        np.testing.assert_allclose(app_model.series.column(name)[1:], current[name])
+
+
+def test_the_last_events_are_the_runs_own() -> None:
+    app_model = AppModel(SMALL)
+    reference = ForagingModel(scenario=build_scenario(SMALL), events=True)
+    for _ in range(75):  # into the second run
+        app_model.step()
+        reference.step()
+    log = reference.events_frame()
+    log = log[log["run"] == reference.run].tail(8)
+    expected = [
+        f"step {r.step}: robot {r.robot} {r.kind} at ({r.x}, {r.z})" for r in log.itertuples()
+    ]
+    assert [str(e) for e in app_model.events] == expected
+
+
+def test_charts_show_the_latest_values() -> None:
+    steps = np.arange(0, 501, dtype=float)
+    series = {
+        "pucks_home": np.minimum(steps // 50, 10),
+        "collisions": steps // 100,
+        "explored_states": steps / 1000,
     }
+    svg = charts.run_chart(steps, series, run=4)
+    assert "run 4, step by step" in svg and svg.count("<polyline") == 3
+    assert "pucks home: 10" in svg and "collisions: 5" in svg and "states explored: 50.0%" in svg
+    table = {"run": [1, 2], "steps": [900, 400], "pucks_home": [10, 10]}
+    table |= {"collisions": [30, 12], "explored_states": [0.9, 0.5]}
+    learning = charts.learning_chart(table, runs=40)
+    assert "2 of 40 runs finished" in learning and "run length (steps): 400" in learning
+    xs, ys = charts.sample(steps, steps, 100)
+    assert len(xs) <= 100 and xs[0] == 0 and xs[-1] == 500
+
+
+def test_timings_summarise_recent_frames() -> None:
+    t = Timings()
+    assert t.summary() == ""
+    for _ in range(3):
+        t.add(0.002, 0.004, 0.001, 10)
+        time.sleep(0.01)
+    text = t.summary()
+    assert "frames/s" in text and "model 2.0 ms" in text and "render 4.0 ms" in text
 
 
 def test_settings_validation() -> None:
     assert problem(SMALL) is None
     assert problem({**SMALL, "n0": 20}) == "n0 = 20 must lie in [n_min, n_max] = [2, 15]"
     assert build_scenario({**SMALL, "seed": " 5 "}).rng == 5
+    assert problem({**SMALL, "seed": "x"}) == "seed = 'x' is not an integer"

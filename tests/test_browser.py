@@ -8,6 +8,7 @@ port, so an asset missing from ``solara-assets`` fails the page instead of being
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import signal
 import socket
@@ -87,20 +88,30 @@ def app_url(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
             server.wait()
 
 
+STEP = r"Run \d+\/\d+ · step (\d+)"  # a JS regex literal's body, and a Python one
+
+
 def _reaches(page, step: int) -> None:
     """Wait until the run being watched has got to ``step`` or beyond."""
     page.wait_for_function(
-        "n => (document.body.innerText.match(/Run \\d+\\/\\d+ · step (\\d+)/) || [0, -1])[1] >= n",
-        arg=step,
+        f"n => (document.body.innerText.match(/{STEP}/) || [0, -1])[1] >= n", arg=step
     )
+
+
+def _step(page) -> int:
+    """The step the run card shows now."""
+    return int(re.search(STEP, page.inner_text(".run-card")).group(1))
 
 
 def _choose(page, label: str, option: str) -> None:
     page.locator(".v-select", has_text=label).first.click()
-    page.locator(".menuable__content__active .v-list-item", has_text=option).first.click()
+    exact = re.compile(rf"^\s*{re.escape(option)}\s*$")
+    page.locator(".menuable__content__active .v-list-item", has_text=exact).first.click()
 
 
-def test_page_renders_offline_and_steps(app_url: str, tmp_path: Path) -> None:
+def test_page_renders_offline_steps_plays_fast_and_shows_overlays(
+    app_url: str, tmp_path: Path
+) -> None:
     outside, failed = [], []
     with sync_api.sync_playwright() as p:
         context = p.chromium.launch_persistent_context(
@@ -129,11 +140,10 @@ def test_page_renders_offline_and_steps(app_url: str, tmp_path: Path) -> None:
 
         # the controls and the arena are there (a page missing its assets stays blank)
         for name in ("Reset", "Step", "▶", "Skip to end of run"):
-            page.get_by_role("button", name=name).wait_for(state="visible")
-        images = page.locator(".vue-grid-item img")
-        page.wait_for_function("document.querySelectorAll('.vue-grid-item img').length >= 3")
-        arena, run_plot = images.nth(0), images.nth(1)  # SolaraViz puts the arena first
-        assert arena.evaluate("e => e.naturalWidth") > 300
+            page.get_by_role("button", name=name, exact=True).wait_for(state="visible")
+        arena, run_plot = page.locator("img.arena"), page.locator(".run-chart svg")
+        page.wait_for_function("(document.querySelector('img.arena') || {}).naturalWidth > 300")
+        run_plot.wait_for()
 
         _choose(page, "policy", "greedy")
         page.get_by_text("greedy has no parameters of its own").wait_for()
@@ -142,15 +152,42 @@ def test_page_renders_offline_and_steps(app_url: str, tmp_path: Path) -> None:
         page.get_by_role("button", name="Reset").click()
         page.get_by_text("fifo-list on map literal").wait_for()
         page.get_by_text("Run 1/40 · step 0").wait_for()
-        before = arena.screenshot(), run_plot.screenshot()
+        before = arena.get_attribute("src"), run_plot.inner_html()
 
         for k in range(1, 6):
-            page.get_by_role("button", name="Step").click()
+            page.get_by_role("button", name="Step", exact=True).click()
             page.get_by_text(f"Run 1/40 · step {k}").wait_for()
-        page.get_by_text("Time: 5.0").wait_for()
-        page.wait_for_timeout(500)  # let the last images arrive
-        after = arena.screenshot(), run_plot.screenshot()
+        after = arena.get_attribute("src"), run_plot.inner_html()
         page.screenshot(path=str(tmp_path / "app.png"), full_page=True)
+
+        # the overlay changes the arena, and a colour bar appears below it
+        height = arena.evaluate("e => e.naturalHeight")
+        _choose(page, "overlay", "max Q, G = 0 (empty gripper)")
+        page.wait_for_function(
+            "h => document.querySelector('img.arena').naturalHeight > h", arg=height
+        )
+        page.get_by_text("robot 0: the best action's value in each cell").wait_for()
+        with_overlay = arena.get_attribute("src")
+
+        # 100 steps a frame: the counter moves by hundreds
+        _choose(page, "steps per frame", "100")
+        page.get_by_role("button", name="▶").click()
+        _reaches(page, 305)
+        shown = _step(page)
+        page.screenshot(path=str(tmp_path / "app-100-steps-max-q.png"), full_page=True)
+        _reaches(page, shown + 100)
+
+        # a bad combination shows its message; the model playing goes on
+        n0 = page.get_by_label("N0 (initial list size)")
+        n0.fill("20")
+        n0.press("Enter")
+        page.get_by_text("n0 = 20 must lie in [n_min, n_max] = [2, 15]").wait_for()
+        playing = _step(page)
+        page.wait_for_function(
+            f"n => (document.body.innerText.match(/{STEP}/) || [0, -1])[1] != n", arg=playing
+        )
+        page.get_by_role("button", name="❚❚").click()
+        _choose(page, "steps per frame", "1")
 
         # a second tab has its own model, and both play at once
         page.get_by_role("button", name="▶").click()
@@ -160,13 +197,16 @@ def test_page_renders_offline_and_steps(app_url: str, tmp_path: Path) -> None:
         other.get_by_text("Run 1/40 · step 0").wait_for()
         other.get_by_role("button", name="▶").click()
         _reaches(other, 3)
-        _reaches(page, 9)  # still playing its own model
+        mine = _step(page)
+        _reaches(page, mine + 3)  # still playing its own model
         for tab in (page, other):
             tab.get_by_role("button", name="❚❚").click()
         context.close()
 
-    print(f"screenshot: {tmp_path / 'app.png'}")
+    print(f"screenshots: {tmp_path / 'app.png'}, {tmp_path / 'app-100-steps-max-q.png'}")
     assert before[0] != after[0], "the arena did not change after five steps"
     assert before[1] != after[1], "the within-run plot did not change after five steps"
+    assert with_overlay != after[0], "the overlay did not change the arena"
+    assert (shown - 5) % 100 == 0, f"at 100 steps a frame from step 5, the card showed {shown}"
     assert outside == [], f"the page asked for things outside the machine: {outside}"
     assert failed == [], f"some requests failed: {failed}"

@@ -1,19 +1,27 @@
-"""The numpy renderer: known colours at known pixels of a hand-made small world."""
+"""The numpy renderer: known colours at known pixels of hand-made small worlds, and overlays."""
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
+from swarm_forage.agents.policies import get_policy
 from swarm_forage.model import rules
+from swarm_forage.visualization import lettering, picture
+from swarm_forage.visualization.overlays import OVERLAYS, check_overlay, offered, overlay
 from swarm_forage.visualization.render import (
+    HIGHLIGHT,
     HOME,
     MODE_COLOURS,
+    OUTLINE,
     PUCK,
+    REDS,
     VIRIDIS,
     WALL,
     Overlay,
     Renderer,
 )
+from swarm_forage.visualization.scene import Scene, View, card_lines, read
 
 
 def small_world():
@@ -29,9 +37,9 @@ def test_a_frame_has_the_expected_colours_at_known_pixels():
     r = Renderer(obstacle, home, cell=10)
     puck = np.zeros((6, 4), bool)
     puck[3, 2] = True
-    pos = np.array([[2, 1], [4, 0]])
-    carrying = np.array([0, 1])
-    mode = np.array([rules.SEARCHING, rules.HOMING])
+    pos = np.array([[2, 1], [4, 0], [1, 3]])
+    carrying = np.array([0, 1, 0])
+    mode = np.array([rules.SEARCHING, rules.HOMING, rules.DEPOSIT_MODE])
     frame = r.frame(puck, pos, carrying, mode)
     assert frame.shape == (40, 60, 3) and frame.dtype == np.uint8
     assert tuple(frame[r.pixel(5, 3)]) == WALL  # north up: the box is in the top-right cell
@@ -39,8 +47,34 @@ def test_a_frame_has_the_expected_colours_at_known_pixels():
     assert tuple(frame[r.pixel(0, 0, 0.05, 0.05)]) == HOME
     assert tuple(frame[r.pixel(3, 2)]) == PUCK
     assert tuple(frame[r.pixel(2, 1)]) == MODE_COLOURS[rules.SEARCHING]
+    assert tuple(frame[r.pixel(1, 3)]) == MODE_COLOURS[rules.DEPOSIT_MODE]
     assert tuple(frame[r.pixel(4, 0)]) == PUCK  # the carried puck's mark at the robot's centre
     assert tuple(frame[r.pixel(4, 0, 0.5, 0.2)]) == MODE_COLOURS[rules.HOMING]
+    assert tuple(frame[r.pixel(2, 1, 0.5, 0.09)]) == OUTLINE  # the rim, at the disc's edge
+    assert tuple(frame[r.pixel(2, 1, 0.02, 0.02)]) == tuple(r.floor[r.pixel(2, 1, 0.02, 0.02)])
+
+
+def test_every_robot_is_drawn_however_many_there_are():
+    """The sprites go in with one assignment for all robots: check each one of a crowd."""
+    rng = np.random.default_rng(3)
+    obstacle, home = np.zeros((100, 100), bool), np.zeros((100, 100), bool)
+    cells = rng.choice(100 * 100, 1500, replace=False)
+    pos = np.stack([cells[:1000] // 100, cells[:1000] % 100], axis=1)
+    puck = np.zeros((100, 100), bool)
+    puck[cells[1000:] // 100, cells[1000:] % 100] = True
+    mode = rng.integers(0, 4, 1000)
+    carrying = rng.integers(0, 2, 1000)
+    r = Renderer(obstacle, home, cell=10)
+    frame = r.frame(puck, pos, carrying, mode, highlight=7)
+    for i in range(1000):
+        centre = frame[r.pixel(*pos[i])]
+        body = frame[r.pixel(*pos[i], 0.5, 0.2)]
+        assert tuple(centre) == (PUCK if carrying[i] else MODE_COLOURS[mode[i]])
+        assert tuple(body) == MODE_COLOURS[mode[i]]
+    for x, z in zip(cells[1000:] // 100, cells[1000:] % 100, strict=True):
+        assert tuple(frame[r.pixel(x, z)]) == PUCK
+    assert tuple(frame[r.pixel(*pos[7], 0.5, 0.07)]) == HIGHLIGHT
+    assert tuple(frame[r.pixel(*pos[8], 0.5, 0.07)]) == OUTLINE
 
 
 def test_an_overlay_colours_free_cells_by_value_and_leaves_walls():
@@ -57,18 +91,100 @@ def test_an_overlay_colours_free_cells_by_value_and_leaves_walls():
     assert tuple(frame[r.pixel(5, 3)]) == WALL  # walls are never covered
     plain = r.frame(empty, no_robots, np.zeros(0), np.zeros(0))
     assert np.array_equal(frame[r.pixel(2, 3)], plain[r.pixel(2, 3)])  # NaN: clear
+    half = r.frame(empty, no_robots, np.zeros(0), np.zeros(0), Overlay(values, alpha=0.5))
+    mixed = (np.array(plain[r.pixel(1, 3)], float) + VIRIDIS[255]) / 2
+    assert np.abs(half[r.pixel(1, 3)] - mixed).max() <= 1  # mixed over the floor
 
 
-def test_draw_reads_a_sims_state():
-    from tests.conftest import Bench
+def test_the_colour_bar_shares_the_frames_scale():
+    obstacle, home = small_world()
+    r = Renderer(obstacle, home, cell=8)
+    values = np.linspace(-3.0, 12.0, 24).reshape(6, 4)
+    values[5, 3] = 99.0  # under the box: not part of the scale
+    fixed = r.scaled(Overlay(values, label="max Q"))
+    assert (fixed.low, fixed.high) == (-3.0, values[5, 2])
+    bar = picture.colour_bar(r, fixed, width=200)
+    assert bar.shape == (42, 200, 3)
+    assert tuple(bar[22, 4]) == tuple(VIRIDIS[0]) and tuple(bar[22, 195]) == tuple(VIRIDIS[255])
+    assert (bar[:14] < 128).any()  # the title is written
+    counts = Overlay(np.full((6, 4), np.nan), 1.0, 3.0, colours=REDS, discrete=True, label="n")
+    swatches = picture.colour_bar(r, counts, width=200)
+    assert tuple(swatches[22, 6]) == tuple(REDS[0]) and tuple(swatches[22, 190]) == tuple(REDS[255])
 
-    b = Bench(5, 5, robots=1)
+
+def test_overlays_read_the_sets_state(bench_sim):
+    b = bench_sim
+    b.q[1, 2, 3, 0, :] = (1.0, 7.0, -2.0, 0.0)
+    b.q[1, 4, 4, 1, 2] = 5.0
+    b.visited[1, 1, 0] = b.visited[1, 1, 1] = b.visited[3, 2, 1] = True
+    policy = get_policy("fifo-list")
+    q0 = overlay("max-q-0", b.sim, policy, robot=1)
+    assert q0.values[2, 3] == 7.0 and q0.values[0, 0] == 0.0 and "robot 1" in q0.label
+    assert overlay("max-q-1", b.sim, policy, robot=1).values[4, 4] == 5.0
+    visited = overlay("visited", b.sim, policy)
+    assert visited.values[1, 1] == 2 and visited.values[3, 2] == 1
+    assert np.isnan(visited.values[0, 0])  # never visited: clear
+    assert overlay("none", b.sim, policy) is None
+
+
+def test_the_tabu_overlay_follows_the_capability(bench_sim):
+    fifo, greedy = get_policy("fifo-list"), get_policy("greedy")
+    assert "tabu" in offered(fifo) and "tabu" not in offered(greedy)
+    assert set(offered(greedy)) == set(OVERLAYS) - {"tabu"}
+    with pytest.raises(ValueError, match="needs the 'tabu-list' capability"):
+        check_overlay("tabu", greedy)
+    with pytest.raises(ValueError, match="unknown overlay 'heat'"):
+        check_overlay("heat", fifo)
+
+
+def test_a_scene_of_a_running_set_shows_its_tabu_list():
+    from swarm_forage.model.model import ForagingModel
+
+    model = ForagingModel(policy="fifo-list", runs=1, steps_per_run=200, rng=5)
+    for _ in range(40):
+        model.step()
+    listed = model.robots[2].listed_states()
+    assert listed
+    tabu = overlay("tabu", model.sim, model.policy, robot=2)
+    assert np.nansum(tabu.values) == len(listed)
+    x, z, _ = listed[0]
+    scene = Scene(model.sim, model.engine, cell=10)
+    frame, shown = scene.arena(model.sim, View("tabu", 2))
+    if model.sim.floor.occupant[x, z] < 0 and not model.sim.floor.puck[x, z]:
+        colours, _ = scene.renderer.overlay_colours(shown)
+        corner = frame[scene.renderer.pixel(x, z, 0.02, 0.02)]
+        floor = scene.renderer.floor[scene.renderer.pixel(x, z, 0.02, 0.02)]
+        assert np.abs(corner - (floor * 0.2 + colours[x, z] * 0.8)).max() <= 1
+    lines = card_lines("fifo-list · seed 5", read(model.sim, model.engine))
+    assert lines[1] == f"Run 1/1 · step {model.run_step}"
+    image = scene.picture(model.sim, View("tabu", 2), lines)
+    assert image.shape[1] == frame.shape[1] and image.shape[0] > frame.shape[0] + 42
+
+
+def test_draw_reads_a_sims_state(bench_sim):
+    b = bench_sim
     b.place(0, 2, 2, g=1)
     b.sim.swarm.mode[0] = rules.HOMING
     r = Renderer.for_sim(b.sim, cell=12)
     frame = r.draw(b.sim)
-    assert frame.shape == (60, 60, 3)
+    assert frame.shape == (6 * 12, 6 * 12, 3)
     assert (
         tuple(frame[r.pixel(2, 2)]) == PUCK
         and tuple(frame[r.pixel(2, 2, 0.5, 0.15)]) == (MODE_COLOURS[rules.HOMING])
     )
+
+
+def test_text_is_drawn_where_asked_and_clipped():
+    image = np.full((20, 60, 3), 255, np.uint8)
+    end = lettering.write(image, 2, 2, "Run 4", (0, 0, 0), 12)
+    assert end == 2 + lettering.width("Run 4", 12)
+    inked = np.argwhere(image.min(axis=2) < 128)
+    assert inked[:, 1].min() >= 2 and inked[:, 1].max() < end
+    lettering.write(image, 50, 15, "clipped at the edge", (0, 0, 0), 12)  # no error
+
+
+@pytest.fixture
+def bench_sim():
+    from tests.conftest import Bench
+
+    return Bench(6, 6, robots=3, policy="fifo-list")

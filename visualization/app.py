@@ -1,25 +1,86 @@
 """The Solara app: watch the swarm forage and learn, steer it, compare policies.
 
-Run with ``make app``, ``forage app`` or ``solara run visualization/app.py``. Mesa's ``SolaraViz``
-lays out the page and runs Step / Play / Pause / Reset; ``SpaceRenderer`` draws the arena. Each
-browser tab gets its own settings, view and model (``Page`` creates them per tab).
+Run with ``make app``, ``forage app`` or ``solara run visualization/app.py``. Each browser tab
+gets its own settings, view and model (``Page`` creates them per tab). The arena and the charts
+are images drawn with numpy (``render``, ``charts``) from one reading of the model per frame
+(``live.take``); play advances the Mesa model a chosen number of steps, then shows one frame.
+
+Mesa's ``SolaraViz`` is not used: its play loop steps at most 100 steps between two pictures and
+sleeps a fixed interval whatever a frame costs, and its page redraws matplotlib figures. The
+controls here keep its buttons (Reset, play, Step) and its way of rebuilding a model on Reset.
 """
 
 from __future__ import annotations
 
+import ctypes
+import gc
+import logging
+import sys
+import threading
+import time
 from typing import Any
 
-import reacton.core
 import solara
-from mesa.visualization import SolaraViz
-from solara.components.applayout import sidebar_portal
 
-from swarm_forage.visualization.arena import ArenaRenderer, View
-from swarm_forage.visualization.charts import LearningCurves, RunCurves
-from swarm_forage.visualization.controls import ScenarioCard, ViewCard
+from swarm_forage.visualization.controls import PlayCard, ScenarioCard, ViewCard
+from swarm_forage.visualization.live import FrameView, Painter, Timings
+from swarm_forage.visualization.scene import View
 from swarm_forage.visualization.session import AppModel, defaults
 
 TITLE = "swarm-forage: robots learning to forage (Yogeswaran et al. 2013)"
+FRAME_S = 1 / 30  # play shows at most 30 frames a second: more would only load the machine
+
+
+if "solara.server.starlette" in sys.modules:  # served: the server's log tells of its models
+    _log = logging.getLogger("swarm_forage.visualization")
+    if not _log.handlers:
+        _handler = logging.StreamHandler()
+        _handler.setFormatter(logging.Formatter("swarm-forage app: %(message)s"))
+        _log.addHandler(_handler)
+        _log.setLevel(logging.INFO)
+
+
+def _connected() -> bool:
+    """Whether this tab's browser page is connected (True outside a server, e.g. in tests)."""
+    try:
+        from solara.server import kernel_context
+
+        if not kernel_context.has_current_context():
+            return True
+        status = kernel_context.get_current_context().page_status.values()
+        return any(s == kernel_context.PageStatus.CONNECTED for s in status) or not status
+    except Exception:  # pragma: no cover - a Solara without these internals: assume connected
+        return True
+
+
+def _collect() -> None:
+    gc.collect()
+    if _TRIM is not None:  # give the freed memory back to the system (glibc keeps it otherwise)
+        _TRIM(0)
+
+
+def _malloc_trim():
+    try:
+        return ctypes.CDLL("libc.so.6").malloc_trim
+    except (OSError, AttributeError):  # not glibc: nothing to trim
+        return None
+
+
+_TRIM = _malloc_trim()
+
+
+def collect_soon(seconds: float = 1.0) -> None:
+    """Collect garbage shortly after a tab closes: its model, widgets and page state form
+    reference cycles, which an idle server would otherwise keep until some later collection.
+
+    Solara gives every thread started inside a tab's session that session (``current_context``)
+    for as long as the thread lives; this one must not keep the closed session alive itself.
+    """
+    timer = threading.Timer(seconds, _collect)
+    timer.daemon = True
+    if hasattr(timer, "current_context"):
+        timer.current_context = None
+    timer.start()
 
 
 @solara.component
@@ -28,31 +89,65 @@ def ForageApp(
     settings: solara.Reactive[dict[str, Any]],
     view: solara.Reactive[View],
 ) -> None:
-    """The page for one tab's model; Mesa's Reset calls ``AppModel(settings=..., view=...)``."""
-    renderer = solara.use_memo(lambda: ArenaRenderer(model.value), [])
-    drawing = reacton.core.get_render_context().thread_lock
-    solara.use_effect(lambda: model.value.attach(drawing), [model.value])
-    solara.use_effect(lambda: lambda: model.value.stop(), [])  # a closed tab stops playing
-    SolaraViz(
-        model,
-        renderer,
-        components=[(RunCurves, 0), (LearningCurves, 0)],
-        model_params={"settings": settings, "view": view},
-        play_interval=10,  # ms between played steps; drawing a frame takes ~0.25 s
-        name=TITLE,
-    )
-    BelowMesaControls(children=[ViewCard(model, view), ScenarioCard(settings)])
+    """One tab's page for its model."""
+    playing = solara.use_reactive(False)
+    per_frame = solara.use_reactive(1)
+    painter = solara.use_memo(Painter, [])
+    timings = solara.use_memo(Timings, [])
+
+    def play(cancel: threading.Event) -> None:
+        """Advance, show the frame, wait out the frame's time; until paused or the set ends."""
+        if not playing.value:
+            return
+        current = model.value
+        timings.clear()
+        while not cancel.is_set():
+            start = time.perf_counter()
+            if not current.running:
+                playing.set(False)
+                return
+            if not _connected():  # a tab whose page went away plays on only if it comes back
+                cancel.wait(0.5)
+                continue
+            steps = per_frame.value
+            model_s = current.advance(steps)
+            render_s, transport_s = painter.show(current, view.value, timings.summary())
+            timings.add(model_s, render_s, transport_s, steps)
+            rest = FRAME_S - (time.perf_counter() - start)
+            if rest > 0:
+                cancel.wait(rest)
+
+    solara.use_thread(play, dependencies=[playing.value, model.value], intrusive_cancel=False)
+
+    def closed() -> None:  # a closed tab stops its model, which is then freed
+        model.value.stop()
+        collect_soon()
+
+    solara.use_effect(lambda: closed, [])
+
+    solara.Title("swarm-forage")
+    with solara.AppBar():
+        solara.AppBarTitle(TITLE)
+    with solara.Sidebar():
+        PlayCard(model, settings, playing, per_frame, lambda: painter.show(model.value, view.value))
+        ViewCard(model, view)
+        ScenarioCard(settings)
+    Live(model, view, painter)
 
 
 @solara.component
-def BelowMesaControls(children: list) -> None:
-    """Put ``children`` in the sidebar after SolaraViz's own controls.
+def Live(model: solara.Reactive[AppModel], view: solara.Reactive[View], painter: Painter) -> None:
+    """The arena, the run card and the charts: one ``FrameView``, filled by ``painter.show``."""
+    element = FrameView.element()
 
-    ``solara.Sidebar`` orders its parts by ``2 ** depth`` of the calling component, which puts
-    these shallower cards first; Solara's portal with a larger offset puts them last.
-    """
-    sidebar_portal.use_portal_add(children, 2**20)
-    solara.Div(style="display: none")
+    def bind() -> None:
+        painter.widget = solara.get_widget(element)
+
+    def show() -> None:
+        painter.show(model.value, view.value)
+
+    solara.use_effect(bind, [])
+    solara.use_effect(show, [model.value, view.value])  # a new model or view shows at once
 
 
 @solara.component
@@ -60,6 +155,6 @@ def Page() -> None:
     """What ``solara run`` serves: a fresh model for every browser tab."""
     settings = solara.use_reactive(defaults())
     view = solara.use_reactive(View())
-    first = solara.use_memo(lambda: AppModel(settings, view), [])
+    first = solara.use_memo(lambda: AppModel(settings.value), [])
     model = solara.use_reactive(first)
     ForageApp(model, settings, view)

@@ -1,125 +1,204 @@
-"""Live plots: the current run step by step, and learning curves run by run across the set."""
+"""Live charts as SVG: the current run step by step, and learning curves run by run.
+
+A chart is a column (or grid) of small panels, one per metric (as declared in
+``model.metrics``), each a line over a light grid with the latest value in its title. The
+server writes the SVG text, the browser draws it: no image to encode. A series is sampled at
+two points per pixel column, so a run of 30,000 steps costs what a run of 300 does, and the
+charts are redrawn from the model's data with every frame: they never lag the model.
+"""
 
 from __future__ import annotations
 
-from bisect import bisect_left
-from typing import TYPE_CHECKING
+from collections.abc import Mapping, Sequence
+from html import escape
 
-import solara
-from matplotlib.axes import Axes
-from matplotlib.figure import Figure
-from matplotlib.ticker import PercentFormatter
-from mesa.visualization.utils import update_counter
+import numpy as np
 
 from swarm_forage.model.metrics import get_metric, table_metrics
 
-if TYPE_CHECKING:
-    from swarm_forage.model.model import ForagingModel
-
 COLOURS = {
-    "steps": "tab:gray",
-    "pucks_home": "tab:orange",
-    "collisions": "tab:red",
-    "explored_states": "tab:cyan",
+    "steps": "#7f7f7f",
+    "pucks_home": "#ff7f0e",
+    "collisions": "#d62728",
+    "explored_states": "#17becf",
 }
+OTHER = "#1f77b4"
+LEFT, RIGHT, TOP, BOTTOM = 46, 12, 22, 16  # a panel's margins around its plot area
+#: short panel titles for the built-in metrics (others show their declared label)
+TITLES = {
+    "steps": "run length (steps)",
+    "pucks_home": "pucks home",
+    "collisions": "collisions",
+    "explored_states": "states explored",
+}
+#: the charts' text (inline SVG's style applies to the page: scoped by the chart's class)
+STYLE = (
+    "<style>.forage-chart text { font-family: sans-serif; font-size: 11px; fill: #6c757d; "
+    "dominant-baseline: middle }</style>"
+)
 
 
-def _series(names: list[str]) -> tuple[tuple[str, str, str, float], ...]:
-    """(metric, axis label, colour, least top of the y axis) of each metric, as declared."""
-    out = []
+def within_run() -> tuple[str, ...]:
+    """The Table I metrics, step by step within the run."""
+    return table_metrics()
+
+
+def across_runs() -> tuple[str, ...]:
+    """Run length and the Table I metrics, run by run across the set."""
+    return ("steps", *table_metrics())
+
+
+def top_of(values: np.ndarray, fraction: bool, integer: bool = False) -> float:
+    """A round top for the y axis, above every value (at most 100% for fractions; even for
+    counts, so that the middle grid line is a whole number too)."""
+    high = float(np.nanmax(values)) if len(values) else 0.0
+    if fraction:
+        return float(min(1.0, max(0.1, np.ceil(high * 10.5) / 10)))
+    if high <= 0:
+        return 2.0 if integer else 1.0
+    step = 10 ** np.floor(np.log10(high))
+    tops = (k * step for k in (1, 2, 4, 5, 10, 20))
+    return float(next(t for t in tops if t >= high and (not integer or t % 2 == 0)))
+
+
+def _label(value: float, fraction: bool) -> str:
+    if fraction:
+        return f"{value:.0%}"
+    return f"{value:,.0f}" if value >= 10 or value == int(value) else f"{value:.1f}"
+
+
+def title(name: str, latest: float | None) -> str:
+    """A panel's title: the metric, and its latest value."""
+    metric = get_metric(name)
+    label = TITLES.get(name, metric.label)
+    if latest is None:
+        return label
+    value = f"{latest:.1%}" if metric.fraction else f"{latest:,.0f}"
+    return f"{label}: {value}"
+
+
+def sample(x: np.ndarray, y: np.ndarray, points: int) -> tuple[np.ndarray, np.ndarray]:
+    """At most ``points`` of a series (one a pixel column), evenly spread, first and last kept."""
+    if len(x) <= points:
+        return x, y
+    keep = np.unique(np.linspace(0, len(x) - 1, points).round().astype(np.int64))
+    return x[keep], y[keep]
+
+
+def panel(
+    width: int,
+    height: int,
+    x: np.ndarray,
+    y: np.ndarray,
+    x_range: tuple[float, float],
+    heading: str,
+    colour: str,
+    fraction: bool = False,
+    markers: bool = False,
+    integer: bool = False,
+) -> str:
+    """One metric's panel as an SVG group: ``y`` against ``x``, axes from ``x_range`` and 0."""
+    x0, x1, y0, y1 = LEFT, width - RIGHT, TOP, height - BOTTOM
+    top = top_of(y, fraction, integer)
+    lo, hi = x_range
+    span = hi - lo if hi > lo else 1.0
+    out = [f'<text x="4" y="9" style="fill: #212529">{escape(heading)}</text>']
+    for k in range(3):  # grid at 0, half and top
+        row = y1 - (y1 - y0) * k / 2
+        grey = "#adb5bd" if k == 0 else "#e9ecef"
+        out.append(f'<line x1="{x0}" x2="{x1}" y1="{row:.1f}" y2="{row:.1f}" stroke="{grey}"/>')
+        text = _label(top * k / 2, fraction)
+        out.append(f'<text x="{x0 - 4}" y="{row:.1f}" text-anchor="end">{text}</text>')
+    out.append(f'<line x1="{x0}" x2="{x0}" y1="{y0}" y2="{y1}" stroke="#adb5bd"/>')
+    out.append(f'<text x="{x0}" y="{y1 + 9}">{_label(lo, False)}</text>')
+    out.append(f'<text x="{x1}" y="{y1 + 9}" text-anchor="end">{_label(hi, False)}</text>')
+    if len(x):
+        xs, ys = sample(np.asarray(x, float), np.asarray(y, float), x1 - x0)
+        px = (x0 + (xs - lo) / span * (x1 - x0)).round().astype(np.int64)
+        py = np.clip(y1 - ys / top * (y1 - y0), y0, y1).round().astype(np.int64)
+        level = np.ones(len(py), bool)  # keep only the ends of a level stretch
+        level[1:-1] = (py[1:-1] != py[:-2]) | (py[1:-1] != py[2:])
+        pairs = zip(px[level].tolist(), py[level].tolist(), strict=True)
+        points = " ".join(map("%d,%d".__mod__, pairs))
+        out.append(
+            f'<polyline points="{points}" fill="none" stroke="{colour}" stroke-width="2" '
+            'stroke-linejoin="round"/>'
+        )
+        dots = zip(px, py, strict=True) if markers else [(px[-1], py[-1])]
+        out += [f'<circle cx="{a}" cy="{b}" r="2.5" fill="{colour}"/>' for a, b in dots]
+    return "".join(out)
+
+
+def _svg(width: int, height: int, heading: str, groups: list[tuple[int, int, str]]) -> str:
+    body = "".join(f'<g transform="translate({gx},{gy})">{g}</g>' for gx, gy, g in groups)
+    return (
+        f'<svg xmlns="http://www.w3.org/2000/svg" class="forage-chart" width="{width}" '
+        f'height="{height}" viewBox="0 0 {width} {height}" style="background: white">{STYLE}'
+        f'<text x="4" y="10" style="font-size: 13px; fill: #212529">{escape(heading)}</text>'
+        f"{body}</svg>"
+    )
+
+
+def run_chart(
+    steps: np.ndarray,
+    series: Mapping[str, np.ndarray],
+    run: int,
+    width: int = 420,
+    height: int = 340,
+) -> str:
+    """The Table I metrics against the step within run ``run``, one panel each (SVG)."""
+    names = within_run()
+    head = 22
+    each = (height - head) // len(names)
+    x_max = max(10.0, float(steps[-1]) if len(steps) else 0.0)
+    groups = []
     for k, name in enumerate(names):
+        values = np.asarray(series[name], dtype=np.float64)
+        latest = float(values[-1]) if len(values) else None
         metric = get_metric(name)
-        colour = COLOURS.get(name, f"C{k}")
-        out.append((name, metric.label, colour, 0.01 if metric.fraction else 1))
-    return tuple(out)
+        group = panel(
+            width,
+            each,
+            np.asarray(steps, dtype=np.float64),
+            values,
+            (0.0, x_max),
+            title(name, latest),
+            COLOURS.get(name, OTHER),
+            metric.fraction,
+            integer=metric.integer,
+        )
+        groups.append((0, head + k * each, group))
+    return _svg(width, height, f"run {run}, step by step", groups)
 
 
-#: the Table I metrics, step by step within the run
-WITHIN_RUN = _series(list(table_metrics()))
-#: run length and the Table I metrics, run by run across the set
-ACROSS_RUNS = _series(["steps", *table_metrics()])
-
-
-def _limits(ax: Axes, y: list, top: float) -> None:
-    high = max(top, 1.08 * max(y, default=0))
-    ax.set_ylim(-0.04 * high, high)  # a line at zero stays visible above the axis
-    if top < 1:
-        ax.yaxis.set_major_formatter(PercentFormatter(1.0))
-
-
-def _rows(columns: dict[str, list], start: int = 0) -> dict[str, list]:
-    """Rows ``start:`` of columns that only grow, cut to a common length (a step may be adding
-    a row while the page draws)."""
-    end = min(map(len, columns.values()))
-    return {name: values[start:end] for name, values in columns.items()}
-
-
-def run_series(model: ForagingModel) -> dict[str, list]:
-    """The per-step reporters of the current run only (rows are in run order)."""
-    rows = model.datacollector.model_vars
-    return _rows(rows, bisect_left(rows["run"], model.run))
-
-
-class RunFigure:
-    """Pucks home, collisions and exploration against the step within the current run.
-
-    Built once per view and updated in place: a new figure per frame would cost more than
-    drawing it.
-    """
-
-    def __init__(self) -> None:
-        self.figure = Figure(figsize=(5.6, 4.8))
-        self.figure.subplots_adjust(left=0.14, right=0.97, top=0.93, bottom=0.1, hspace=0.15)
-        self.axes = self.figure.subplots(len(WITHIN_RUN), 1, sharex=True)
-        self.lines = []
-        for ax, (_, label, colour, _) in zip(self.axes, WITHIN_RUN, strict=True):
-            self.lines.append(ax.plot([], [], color=colour, lw=1.5)[0])
-            ax.set_ylabel(label)
-            ax.grid(alpha=0.3)
-        self.axes[-1].set_xlabel("step in run")
-
-    def update(self, model: ForagingModel) -> Figure:
-        """Show the current run of ``model``."""
-        series = run_series(model)
-        steps = series["run_step"]
-        for ax, line, (name, _, _, top) in zip(self.axes, self.lines, WITHIN_RUN, strict=True):
-            line.set_data(steps, series[name])
-            _limits(ax, series[name], top)
-        self.axes[0].set_xlim(0, max(10, steps[-1] if steps else 0))
-        self.axes[0].set_title(f"run {model.run}, step by step")
-        return self.figure
-
-
-def learning_figure(model: ForagingModel) -> Figure:
-    """One point per finished run: how learning changes runs as the set goes on."""
-    table = _rows(model.datacollector.tables["runs"])
-    fig = Figure(figsize=(5.6, 4.8), layout="constrained")
-    axes = fig.subplots(2, 2, sharex=True).ravel()
-    for ax, (name, label, colour, top) in zip(axes, ACROSS_RUNS, strict=True):
-        ax.plot(table["run"], table[name], color=colour, marker="o", ms=3, lw=1.2)
-        _limits(ax, table[name], top)
-        ax.grid(alpha=0.3)
-        ax.set_title(label, fontsize=10)
-        ax.set_xlim(0.5, model.scenario.runs + 0.5)
-    for ax in axes[2:]:
-        ax.set_xlabel("run")
-    done = len(table["run"])
-    fig.suptitle(f"learning curves: {done} of {model.scenario.runs} runs finished")
-    return fig
-
-
-@solara.component
-def RunCurves(model: ForagingModel) -> None:
-    """The current run, redrawn at every update."""
-    counter = update_counter.get()
-    figure = solara.use_memo(RunFigure, [])
-    solara.FigureMatplotlib(figure.update(model), format="png", dependencies=[model, counter])
-
-
-@solara.component
-def LearningCurves(model: ForagingModel) -> None:
-    """The per-run table, redrawn only when a run finishes."""
-    update_counter.get()
-    finished = len(_rows(model.datacollector.tables["runs"])["run"])
-    fig = solara.use_memo(lambda: learning_figure(model), [model, finished])
-    solara.FigureMatplotlib(fig, format="png", dependencies=[model, finished])
+def learning_chart(
+    table: Mapping[str, Sequence[float]],
+    runs: int,
+    width: int = 420,
+    height: int = 340,
+) -> str:
+    """Run length and the Table I metrics, one point per finished run of ``runs`` (SVG)."""
+    names = across_runs()
+    done = min(len(table.get(n, ())) for n in ("run", *names))
+    head = 22
+    rows = -(-len(names) // 2)
+    each_w, each_h = width // 2, (height - head) // rows
+    x = np.asarray(table["run"][:done], dtype=np.float64) if done else np.zeros(0)
+    groups = []
+    for k, name in enumerate(names):
+        values = np.asarray(table[name][:done], dtype=np.float64)
+        latest = float(values[-1]) if done else None
+        group = panel(
+            each_w,
+            each_h,
+            x,
+            values,
+            (1.0, float(max(runs, 2))),
+            title(name, latest),
+            COLOURS.get(name, OTHER),
+            get_metric(name).fraction,
+            markers=done <= 60,
+            integer=get_metric(name).integer,
+        )
+        groups.append(((k % 2) * each_w, head + (k // 2) * each_h, group))
+    return _svg(width, height, f"learning curves: {done} of {runs} runs finished", groups)

@@ -1,20 +1,114 @@
-"""Sidebar cards: the scenario the next Reset builds, and what the arena shows now."""
+"""Sidebar cards: play controls, what the arena shows, and the scenario the next Reset builds."""
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
 
 import solara
-from mesa.visualization.utils import force_update, update_counter
 
 from swarm_forage.agents.policies import REGISTRY
 from swarm_forage.model.scenario import PARAMETERS
-from swarm_forage.visualization.arena import OVERLAYS, ROBOT_OVERLAYS, View, overlay_note
+from swarm_forage.visualization.overlays import OVERLAYS, ROBOT_OVERLAYS, offered
+from swarm_forage.visualization.scene import View
 from swarm_forage.visualization.session import AppModel, map_names, problem, world_names
 
 WORLD_LAYOUT = "(the world's layout)"
+#: the choices of "steps per frame": 1 to 1,000 rounds between two pictures
+STEPS_PER_FRAME = (1, 2, 5, 10, 20, 50, 100, 200, 500, 1000)
+
+
+@solara.component
+def PlayCard(
+    model: solara.Reactive[AppModel],
+    settings: solara.Reactive[dict[str, Any]],
+    playing: solara.Reactive[bool],
+    per_frame: solara.Reactive[int],
+    show: Callable[[], object],
+) -> None:
+    """Reset, play/pause, step, skip to the end of the run; and how many steps play advances
+    between two frames. ``show`` puts the model's frame on the page."""
+    current = model.value
+    running = current.running
+    skipping = solara.use_reactive(False)
+
+    def reset() -> None:
+        playing.set(False)
+        old = model.value
+        model.set(AppModel(settings.value))
+        old.stop()
+
+    def step() -> None:
+        current.advance(per_frame.value)
+        show()
+
+    def skip(cancel: threading.Event) -> None:  # a run may take seconds: not in the page's thread
+        if skipping.value:
+            current.finish_run()
+            show()
+            skipping.set(False)
+
+    solara.use_thread(skip, dependencies=[skipping.value], intrusive_cancel=False)
+
+    with solara.Card("Controls"):
+        with solara.Row(justify="space-between"):
+            solara.Button("Reset", color="primary", on_click=reset)
+            solara.Button(
+                "❚❚" if playing.value else "▶",
+                color="primary",
+                on_click=lambda: playing.set(not playing.value),
+                disabled=not running,
+            )
+            solara.Button(
+                "Step", color="primary", on_click=step, disabled=playing.value or not running
+            )
+        solara.Select(
+            "steps per frame",
+            values=list(STEPS_PER_FRAME),
+            value=per_frame.value,
+            on_value=per_frame.set,
+        )
+        solara.Button(
+            "Skip to end of run",
+            on_click=lambda: skipping.set(True),
+            disabled=not running or skipping.value,
+            color="primary",
+            outlined=True,
+            block=True,
+        )
+
+
+@solara.component
+def ViewCard(model: solara.Reactive[AppModel], view: solara.Reactive[View]) -> None:
+    """The overlay shown on the arena, and the robot it is about (the policy decides which)."""
+    current = model.value
+    choices = offered(current.policy)
+    shown = view.value.overlay if view.value.overlay in choices else "none"
+
+    def show(**change: Any) -> None:
+        view.set(replace(view.value, **change))
+
+    with solara.Card("View"):
+        solara.Select(
+            "overlay",
+            values=[OVERLAYS[k] for k in choices],
+            value=OVERLAYS[shown],
+            on_value=lambda text: show(overlay=_key(text)),
+        )
+        if shown in ROBOT_OVERLAYS:
+            robots = list(range(current.scenario.robots))
+            solara.Select(
+                "robot",
+                values=robots,
+                value=min(view.value.robot, robots[-1]),
+                on_value=lambda i: show(robot=i),
+            )
+
+
+def _key(label: str) -> str:
+    return next(k for k, text in OVERLAYS.items() if text == label)
 
 
 def _number(name: str, value: Any, on_value: Callable[[Any], None]) -> None:
@@ -33,7 +127,8 @@ def _number(name: str, value: Any, on_value: Callable[[Any], None]) -> None:
 def ScenarioCard(settings: solara.Reactive[dict[str, Any]]) -> None:
     """Policy (with its own parameters), map, swarm and learning settings, seed.
 
-    Edits go to a draft; the settings Reset reads change only while the draft is valid.
+    Edits go to a draft; the settings Reset reads change only while the draft is valid, so a bad
+    combination shows its message here and the model playing goes on undisturbed.
     """
     draft = solara.use_reactive(settings.value)
     values = draft.value
@@ -84,64 +179,3 @@ def ScenarioCard(settings: solara.Reactive[dict[str, Any]]) -> None:
         trouble = problem(values)
         if trouble:
             solara.Error(f"{trouble}; Reset keeps the last valid settings.")
-
-
-def status(model: AppModel) -> list[str]:
-    """What the run being watched has done so far, one line per fact."""
-    s = model.scenario
-    return [
-        f"{s.policy} on map {s.map or s.world}, seed {s.rng}: "
-        + ("running" if model.running else "set done"),
-        f"Run {model.run}/{s.runs} · step {model.run_step}",
-        f"pucks home {model.pucks_home}/{s.pucks} · collisions {model.collisions}",
-        f"exploration {model.exploration:.1%}",
-    ]
-
-
-@solara.component
-def ViewCard(model: solara.Reactive[AppModel], view: solara.Reactive[View]) -> None:
-    """The run's counters, "skip to end of run", and the overlay choice."""
-    update_counter.get()
-    current = model.value
-    tabu = "tabu-list" in current.policy.CAPABILITIES
-    choices = [k for k in OVERLAYS if tabu or k != "tabu"]
-
-    def skip() -> None:
-        current.finish_run()
-        force_update()
-
-    def show(**change: Any) -> None:
-        view.set(replace(view.value, **change))
-        force_update()  # the arena's image is memoised on Mesa's update counter
-
-    with solara.Card("Run"):
-        with solara.Column(gap="2px", style={"margin-bottom": "12px"}):
-            for line in status(current):
-                solara.Text(line)
-        solara.Button(
-            "Skip to end of run",
-            on_click=skip,
-            disabled=not current.running,
-            color="primary",
-            outlined=True,
-        )
-        shown = view.value.overlay if view.value.overlay in choices else "none"
-        solara.Select(
-            "overlay",
-            values=[OVERLAYS[k] for k in choices],
-            value=OVERLAYS[shown],
-            on_value=lambda text: show(overlay=_key(text)),
-        )
-        solara.Text(overlay_note(current), style={"font-size": "0.85em"})
-        if view.value.overlay in ROBOT_OVERLAYS:
-            robots = list(range(len(current.robots)))
-            solara.Select(
-                "robot",
-                values=robots,
-                value=min(view.value.robot, robots[-1]),
-                on_value=lambda i: show(robot=i),
-            )
-
-
-def _key(label: str) -> str:
-    return next(k for k, text in OVERLAYS.items() if text == label)

@@ -1,9 +1,11 @@
 """One renderer: the arena drawn into an RGB array with numpy, a fixed number of pixels a cell.
 
-Used by the app, by video export and by the RL environment's ``rgb_array``. Nothing is laid out
-per frame: the floor (checkerboard, walls and boxes, home) is drawn once per world, robots are
-stamped from sprites made once, and a frame is a copy of the floor with pucks, an optional
-overlay and the robots written into it. No matplotlib is involved.
+Used by the app, by video export (``forage record``) and by the RL environment's ``rgb_array``.
+Nothing is laid out per frame: the floor (checkerboard, walls and boxes, home) is drawn once per
+world, and the sprites (robot body and rim, carried puck, puck on the floor) are pixel offsets
+worked out once. A frame is the floor (or, under an overlay, the floor's cells mixed with the
+overlay's colours and upscaled in one broadcast), with every puck and robot written in one
+fancy-indexed assignment per sprite, however many there are. No matplotlib is involved.
 
 Image rows run north to south (row 0 is the largest z), columns west to east, so the picture is
 the arena seen from above with north up.
@@ -11,7 +13,7 @@ the arena seen from above with north up.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -32,7 +34,14 @@ MODE_COLOURS: dict[int, tuple[int, int, int]] = {
     HOMING: rgb("#2ca02c"),
     DEPOSIT_MODE: rgb("#d62728"),
 }
-OUTLINE = rgb("#000000")
+MODE_NAMES: dict[int, str] = {
+    SEARCHING: "searching",
+    GRABBING: "grabbing",
+    HOMING: "homing",
+    DEPOSIT_MODE: "depositing",
+}
+OUTLINE, HIGHLIGHT = rgb("#000000"), rgb("#ffffff")
+PUCK_SPRITE = 4 * len(MODE_COLOURS)  # the sprite atlas's last kind: a puck on the floor
 
 # viridis at 9 points (matplotlib's), interpolated to 256 once
 _VIRIDIS = np.array(
@@ -49,9 +58,25 @@ _VIRIDIS = np.array(
     ],
     dtype=np.float64,
 )
-VIRIDIS = np.stack(
-    [np.interp(np.linspace(0, 8, 256), np.arange(9), _VIRIDIS[:, c]) for c in range(3)], axis=1
-).astype(np.uint8)
+
+
+def ramp(points: np.ndarray) -> np.ndarray:
+    """A 256-colour lookup table through ``points`` (k, 3), evenly spaced."""
+    k = len(points) - 1
+    return (
+        np.stack(
+            [np.interp(np.linspace(0, k, 256), np.arange(k + 1), points[:, c]) for c in range(3)],
+            axis=1,
+        )
+        .round()
+        .astype(np.uint8)
+    )
+
+
+VIRIDIS = ramp(_VIRIDIS)
+#: one hue from pale to full, for counts (states visited, listed states)
+CYANS = ramp(np.array([rgb("#c7eef5"), rgb("#17becf"), rgb("#0b6d78")], dtype=np.float64))
+REDS = ramp(np.array([rgb("#f9c6c9"), rgb("#dc143c"), rgb("#7a0b21")], dtype=np.float64))
 
 
 def _disc(size: int, radius: float) -> np.ndarray:
@@ -65,8 +90,9 @@ def _disc(size: int, radius: float) -> np.ndarray:
 class Overlay:
     """Values ``[x, z]`` shown over the floor: NaN cells stay clear, the rest take a colour map.
 
-    ``low``/``high`` fix the colour scale (default: the values' range); ``alpha`` mixes it over
-    the floor.
+    ``low``/``high`` fix the colour scale (default: the values' range over free cells, see
+    ``Renderer.scaled``); ``alpha`` mixes it over the floor. ``label`` names what the values are
+    (the colour bar's title); ``discrete`` values are whole counts (the bar shows each one).
     """
 
     values: np.ndarray
@@ -74,6 +100,8 @@ class Overlay:
     high: float | None = None
     alpha: float = 0.75
     colours: np.ndarray = field(default_factory=lambda: VIRIDIS)
+    label: str = ""
+    discrete: bool = False
 
 
 class Renderer:
@@ -89,13 +117,36 @@ class Renderer:
         cells = np.where(((x + z) % 2 == 0)[..., None], FLOOR_LIGHT, FLOOR_DARK).astype(np.uint8)
         cells[home] = HOME
         cells[obstacle] = WALL
-        self._free = ~obstacle
+        self._free = ~np.asarray(obstacle, dtype=bool)
         self._cells = cells
         self.floor = self._upscale(cells)
-        self._body = _disc(cell, cell * 0.42)
-        self._rim = self._body & ~_disc(cell, cell * 0.42 - max(1.0, cell / 12))
-        self._mark = _disc(cell, cell * 0.2)  # a carried puck, at the robot's centre
-        self._puck = _disc(cell, cell * 0.28)
+        self._sprites, self._drawn = self._atlas(cell)
+
+    @staticmethod
+    def _atlas(cell: int) -> tuple[np.ndarray, np.ndarray]:
+        """Every sprite's pixels and where it is drawn, (kinds, cell, cell, 3) each.
+
+        Kind ``4 * mode + 2 * carrying + highlighted`` is a robot; kind ``PUCK_SPRITE`` a puck on
+        the floor. A frame picks sprites by kind and keeps its own floor where nothing is drawn.
+        """
+        body = _disc(cell, cell * 0.42)
+        rim = body & ~_disc(cell, cell * 0.42 - max(1.0, cell / 12))
+        mark = _disc(cell, cell * 0.2)  # a carried puck, at the robot's centre
+        sprites = np.zeros((PUCK_SPRITE + 1, cell, cell, 3), np.uint8)
+        for mode, colour in MODE_COLOURS.items():
+            for carrying in (0, 1):
+                for highlighted in (0, 1):
+                    tile = sprites[4 * mode + 2 * carrying + highlighted]
+                    tile[body] = colour
+                    tile[rim] = HIGHLIGHT if highlighted else OUTLINE
+                    if carrying:
+                        tile[mark] = PUCK
+        drawn = np.zeros(sprites.shape, bool)
+        drawn[:PUCK_SPRITE] = body[None, :, :, None]
+        puck = _disc(cell, cell * 0.28)
+        sprites[PUCK_SPRITE][puck] = PUCK
+        drawn[PUCK_SPRITE] = puck[:, :, None]
+        return sprites, drawn
 
     @classmethod
     def for_sim(cls, sim, cell: int = 16) -> Renderer:
@@ -103,28 +154,46 @@ class Renderer:
         return cls(np.asarray(sim.world.obstacle), np.asarray(sim.world.home), cell)
 
     def _upscale(self, cells: np.ndarray) -> np.ndarray:
-        """``[x, z]`` cells (..., 3) to image pixels: north up, each cell ``cell`` pixels wide."""
+        """``[x, z]`` cells (..., 3) to image pixels: north up, each cell ``cell`` pixels wide.
+
+        A row of cells is widened once (contiguous runs of ``cell`` pixels), then each widened
+        row is copied ``cell`` times: numpy's repeat is slow with 3-byte items, fast with rows.
+        """
+        c = self.cell
         image = np.transpose(cells, (1, 0, 2))[::-1]  # rows: z from north to south
-        return np.repeat(np.repeat(image, self.cell, axis=0), self.cell, axis=1)
+        rows = np.repeat(image[:, :, None, :], c, axis=2).reshape(self.height, 1, -1)
+        out = np.empty((self.height, c, rows.shape[-1]), np.uint8)
+        out[...] = rows
+        return out.reshape(self.shape)
 
-    def _block(self, frame: np.ndarray, x: int, z: int) -> np.ndarray:
-        row = (self.height - 1 - z) * self.cell
-        col = x * self.cell
-        return frame[row : row + self.cell, col : col + self.cell]
+    def _stamp(self, frame: np.ndarray, x: np.ndarray, z: np.ndarray, kind: np.ndarray) -> None:
+        """Draw sprites of ``kind`` into cells (x, z) of ``frame``, all in one assignment."""
+        blocks = frame.reshape(self.height, self.cell, self.width, self.cell, 3)
+        where = (self.height - 1 - np.asarray(z), slice(None), np.asarray(x))
+        blocks[where] = np.where(self._drawn[kind], self._sprites[kind], blocks[where])
 
-    def overlay_colours(self, overlay: Overlay) -> tuple[np.ndarray, float, float]:
-        """The overlay's cell colours ``[x, z, 3]``, its mask, and the scale it used."""
+    def scaled(self, overlay: Overlay) -> Overlay:
+        """``overlay`` with its colour scale fixed: the frame and its colour bar share it."""
+        if overlay.low is not None and overlay.high is not None:
+            return overlay
+        values = np.asarray(overlay.values, dtype=np.float64)
+        found = values[np.isfinite(values) & self._free]
+        low = overlay.low if overlay.low is not None else float(found.min(initial=np.inf))
+        high = overlay.high if overlay.high is not None else float(found.max(initial=-np.inf))
+        if not np.isfinite(low) or not np.isfinite(high):
+            low, high = 0.0, 1.0
+        return replace(overlay, low=low, high=high)
+
+    def overlay_colours(self, overlay: Overlay) -> tuple[np.ndarray, np.ndarray]:
+        """The overlay's cell colours ``[x, z, 3]`` and the mask of cells it covers."""
+        overlay = self.scaled(overlay)
         values = np.asarray(overlay.values, dtype=np.float64)
         shown = np.isfinite(values) & self._free
-        if not shown.any():
-            return np.zeros((*values.shape, 3), np.uint8), 0.0, 1.0
-        low = float(np.min(values[shown])) if overlay.low is None else overlay.low
-        high = float(np.max(values[shown])) if overlay.high is None else overlay.high
-        span = high - low if high > low else 1.0
-        index = np.clip((np.nan_to_num(values, nan=low) - low) / span * 255, 0, 255)
-        colours = overlay.colours[index.astype(np.int64)]
+        span = overlay.high - overlay.low if overlay.high > overlay.low else 1.0
+        index = np.clip((np.nan_to_num(values, nan=overlay.low) - overlay.low) / span, 0, 1)
+        colours = overlay.colours[(index * (len(overlay.colours) - 1)).round().astype(np.int64)]
         colours[~shown] = 0
-        return colours, low, high
+        return colours, shown
 
     def frame(
         self,
@@ -135,24 +204,27 @@ class Renderer:
         overlay: Overlay | None = None,
         highlight: int | None = None,
     ) -> np.ndarray:
-        """The arena now: floor, overlay, pucks, robots by mode (an orange dot: carrying)."""
+        """The arena now: floor, overlay, pucks, robots by mode (an orange dot: carrying).
+
+        ``highlight`` draws that robot's rim white (the robot an overlay is about).
+        """
         if overlay is None:
             frame = self.floor.copy()
         else:  # the floor is one colour a cell, so the overlay is mixed cell by cell
-            colours, _, _ = self.overlay_colours(overlay)
-            shown = np.isfinite(np.asarray(overlay.values, dtype=np.float64)) & self._free
+            colours, shown = self.overlay_colours(overlay)
             cells = self._cells.astype(np.float64)
             mixed = cells * (1 - overlay.alpha) + colours * overlay.alpha
             cells[shown] = mixed[shown]
-            frame = self._upscale(cells.astype(np.uint8))
-        for x, z in np.argwhere(puck):
-            self._block(frame, x, z)[self._puck] = PUCK
-        for i in range(len(pos)):
-            block = self._block(frame, int(pos[i, 0]), int(pos[i, 1]))
-            block[self._body] = MODE_COLOURS[int(mode[i])]
-            block[self._rim] = OUTLINE if highlight != i else (255, 255, 255)
-            if carrying[i]:
-                block[self._mark] = PUCK
+            frame = self._upscale(cells.round().astype(np.uint8))
+        px, pz = np.nonzero(puck)
+        if len(px):
+            self._stamp(frame, px, pz, np.full(len(px), PUCK_SPRITE))
+        pos = np.asarray(pos)
+        if len(pos):
+            kind = 4 * np.asarray(mode) + 2 * np.asarray(carrying).astype(bool)
+            if highlight is not None and 0 <= highlight < len(pos):
+                kind[highlight] += 1
+            self._stamp(frame, pos[:, 0], pos[:, 1], kind)
         return frame
 
     def draw(self, sim, overlay: Overlay | None = None, highlight: int | None = None) -> np.ndarray:

@@ -1,25 +1,37 @@
-"""One browser tab's state: the settings the controls edit, the view, and the model built from them.
+"""One browser tab's model: built from the controls' settings, stepped a frame at a time.
 
-Mesa's Reset button rebuilds the model as ``AppModel(settings=..., view=...)``: the two reactive
-values are passed to ``SolaraViz`` as fixed model parameters, so Reset always reads the controls'
-latest (valid) settings. Each tab creates its own reactive values and its own first model.
+``AppModel`` is the Mesa model as the app runs it. Instead of the DataCollector's per-step rows
+(which grow with the set and cost more than the step) it keeps the current run's metrics step by
+step in a numpy buffer for the live chart, and the last events of the run for the run card; the
+DataCollector keeps the per-run table, as in every other use of the model. A lock serialises
+everything that steps or reads it, so that a frame is drawn from one state.
 """
 
 from __future__ import annotations
 
+import logging
 import threading
 import time
+import weakref
+from collections import deque
+from dataclasses import dataclass
 from typing import Any
 
-import solara
+import numpy as np
 
+from swarm_forage.model.metrics import metric_names
 from swarm_forage.model.model import ForagingModel
 from swarm_forage.model.scenario import PARAMETERS, ForagingScenario
+from swarm_forage.model.state import EVENT_KINDS, RUN_STEP
 from swarm_forage.paths import shipped
-from swarm_forage.visualization.arena import View, add_layers
+
+log = logging.getLogger(__name__)
 
 #: Controls every policy shows; each policy adds its own ``PARAMS``.
 COMMON = ("policy", "world", "map", "robots", "pucks", "alpha", "gamma", "steps_per_run", "runs")
+LAST_EVENTS = 8  # events the run card lists
+_COUNT = threading.Lock()
+_LIVE = [0]  # how many app models this process holds, for the server's log
 
 
 def defaults() -> dict[str, Any]:
@@ -41,7 +53,7 @@ def world_names() -> list[str]:
 
 
 def parse_seed(text: Any) -> int:
-    """The seed typed into the controls as an int (Mesa's InputText gives a string)."""
+    """The seed typed into the controls as an int (the text field gives a string)."""
     try:
         return int(str(text).strip())
     except ValueError:
@@ -63,45 +75,114 @@ def problem(settings: dict[str, Any]) -> str | None:
     return None
 
 
+class RunSeries:
+    """Every metric of the current run at every step: rows of (step, metrics...), growing."""
+
+    def __init__(self, names: tuple[str, ...]) -> None:
+        self.names = names
+        self._rows = np.zeros((1024, 1 + len(names)))
+        self.count = 0
+
+    def restart(self) -> None:
+        self.count = 0
+
+    def add(self, step: int, values: np.ndarray) -> None:
+        if self.count == len(self._rows):
+            self._rows = np.concatenate([self._rows, np.zeros_like(self._rows)])
+        self._rows[self.count, 0] = step
+        self._rows[self.count, 1:] = values
+        self.count += 1
+
+    @property
+    def steps(self) -> np.ndarray:
+        return self._rows[: self.count, 0]
+
+    def column(self, name: str) -> np.ndarray:
+        return self._rows[: self.count, 1 + self.names.index(name)]
+
+
+@dataclass(frozen=True)
+class Event:
+    """One line of the event log (``model.state.EVENT_COLUMNS``)."""
+
+    run: int
+    step: int
+    robot: int
+    kind: str
+    x: int
+    z: int
+
+    def __str__(self) -> str:
+        return f"step {self.step}: robot {self.robot} {self.kind} at ({self.x}, {self.z})"
+
+
 class AppModel(ForagingModel):
-    """The foraging model as the app builds it: from the controls' settings, stepped under a lock.
+    """The foraging model as the app builds it: from the controls' settings, under a lock."""
 
-    The lock serialises Mesa's step (play runs it in a thread) and "skip to end of run". A step
-    also waits (briefly) while the page is being drawn: Solara redraws a page whose state changes
-    during a pass, and a play thread that steps during every pass never lets it finish.
-    """
-
-    #: the tab's render lock (``attach``); None outside a page
-    drawing: threading.Lock | None = None
-
-    def __init__(
-        self,
-        settings: solara.Reactive[dict[str, Any]] | dict[str, Any] | None = None,
-        view: solara.Reactive[View] | None = None,
-    ) -> None:
-        values = settings.value if isinstance(settings, solara.Reactive) else settings
+    def __init__(self, settings: dict[str, Any] | None = None) -> None:
         self.lock = threading.RLock()
-        super().__init__(build_scenario({**defaults(), **(values or {})}))
-        self.view = view if view is not None else solara.reactive(View())
-        add_layers(self)
+        super().__init__(
+            build_scenario({**defaults(), **(settings or {})}), collect_steps=False, events=True
+        )
+        self.series = RunSeries(metric_names())
+        self.events: deque[Event] = deque(maxlen=LAST_EVENTS)
+        self._row = np.zeros(len(metric_names()))
+        self._record()
+        with _COUNT:
+            _LIVE[0] += 1
+            log.info("model built (%s); %d on this server", self.scenario.policy, _LIVE[0])
+        weakref.finalize(self, _gone, self.scenario.policy).atexit = False
 
-    def attach(self, drawing: threading.Lock) -> None:
-        """Wait for the page's render lock before each step."""
-        self.drawing = drawing
+    def _record(self) -> None:
+        self.engine.measure(self.sim, self._row)
+        self.series.add(int(self.sim.floor.clock[RUN_STEP]), self._row)
 
-    def _wrapped_step(self) -> None:  # Mesa binds model.step to this: it advances time
-        waited = 0
-        while self.drawing is not None and self.drawing.locked() and waited < 400:
-            time.sleep(0.005)  # at most 2 s, so that a step called while drawing goes on
-            waited += 1
+    def _wrapped_step(self) -> None:  # what ``model.step()`` calls: Mesa's time step
+        """A round (and the run's end, which Mesa runs as an event after it), then the run's
+        metrics into its series and its events into the card's list.
+
+        The event log is emptied here after every round (the app keeps only the last events).
+        """
+        run = self.run
+        super()._wrapped_step()
+        if self.run != run:  # the run ended in this round; the next one has begun
+            self.series.restart()
+            self.events.clear()
+        self._record()
+        log_ = self.sim.log
+        count = int(log_.count[0])
+        for row in log_.rows[max(0, count - LAST_EVENTS) : count].tolist():
+            if row[0] == self.run:
+                self.events.append(Event(row[0], row[1], row[2], EVENT_KINDS[row[3]], *row[4:]))
+        log_.count[0] = 0
+
+    def advance(self, steps: int) -> float:
+        """Up to ``steps`` rounds (fewer when the set ends); returns the seconds they took."""
+        start = time.perf_counter()
         with self.lock:
-            super()._wrapped_step()
+            for _ in range(steps):
+                if not self.running:
+                    break
+                self.step()
+        return time.perf_counter() - start
 
     def finish_run(self) -> None:
         with self.lock:
             super().finish_run()
 
     def stop(self) -> None:
-        """End the set where it is (Mesa's play loop stops when ``running`` turns False)."""
+        """End the set where it is: a closed tab's model steps no more."""
         with self.lock:
             self.running = False
+        log.info("model stopped (%s)", self.scenario.policy)
+
+
+def _gone(policy: str) -> None:
+    with _COUNT:
+        _LIVE[0] -= 1
+        log.info("model freed (%s); %d on this server", policy, _LIVE[0])
+
+
+def live_models() -> int:
+    """How many app models this process holds (closed tabs' models are freed)."""
+    return _LIVE[0]

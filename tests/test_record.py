@@ -1,0 +1,184 @@
+"""What sets leave behind: ``forage record``'s videos, ``forage run``'s trajectory and events."""
+
+from __future__ import annotations
+
+import hashlib
+import subprocess
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import imageio.v2 as imageio
+import imageio.v3 as iio
+import numpy as np
+import pandas as pd
+import pytest
+
+from swarm_forage.cli import main
+from swarm_forage.experiments.observe import observe_set
+from swarm_forage.model import rules
+from swarm_forage.model.kernel import simulate_set
+from swarm_forage.model.model import ForagingModel
+from swarm_forage.model.scenario import ForagingScenario
+from swarm_forage.model.state import EVENT_COLUMNS
+from swarm_forage.visualization.record import Plan, frames, record
+from swarm_forage.visualization.scene import View
+
+FORAGE = [sys.executable, "-m", "swarm_forage.cli"]
+TINY = {"policy": "fifo-list", "runs": 3, "steps_per_run": 150}
+
+
+def digest(plan: Plan) -> tuple[str, int, tuple]:
+    """The hash of every frame of ``plan``'s video, their number and their shape."""
+    h, count, shape = hashlib.sha256(), 0, None
+    for frame in frames(plan):
+        h.update(frame.tobytes())
+        count, shape = count + 1, frame.shape
+    return h.hexdigest(), count, shape
+
+
+def test_same_seed_same_frames_on_either_engine() -> None:
+    plan = Plan(TINY, seed=4, runs=(1, 3), every=7, view=View("max-q-1", 1))
+    first = digest(plan)
+    assert digest(plan) == first  # a rerun
+    assert digest(replace(plan, engine="mesa")) == first  # the Mesa model draws the same
+    assert digest(replace(plan, seed=5))[0] != first[0]
+    # frames at the start, every 7 steps, and at each run's end (runs of up to 150 steps)
+    assert 2 * (1 + 150 // 7) <= first[1] <= 2 * (2 + 150 // 7)
+
+
+def test_record_writes_an_mp4_that_reads_back(tmp_path: Path) -> None:
+    plan = Plan(TINY, seed=1, runs=(1, 3), every=10, view=View("max-q-0"))
+    done = record(plan, tmp_path / "fifo.mp4", fps=24, show_progress=False)
+    reader = imageio.get_reader(tmp_path / "fifo.mp4")
+    assert reader.count_frames() == done.frames == digest(plan)[1]
+    assert reader.get_meta_data()["fps"] == 24
+    assert reader.get_data(0).shape == done.shape  # height and width, even for H.264
+    assert done.shape[0] % 2 == 0 and done.shape[1] % 2 == 0
+    reader.close()
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary left
+
+
+def test_record_writes_a_gif_side_by_side(tmp_path: Path) -> None:
+    plan = Plan(TINY, seed=1, runs=(1, 3), layout="side-by-side", every=15, cell=8)
+    done = record(plan, tmp_path / "runs.gif", show_progress=False)
+    video = iio.imread(tmp_path / "runs.gif", index=None)
+    assert video.shape[0] == done.frames and video.shape[1:3] == done.shape[:2]
+    single = digest(replace(plan, layout="sequence", runs=(1,)))[2]
+    assert done.shape[1] >= 2 * single[1]  # two panels beside each other
+
+
+def test_versus_puts_two_policies_side_by_side() -> None:
+    plan = Plan(TINY, seed=2, runs=(2,), versus="greedy", every=30, cell=8)
+    both = list(frames(plan))
+    alone = list(frames(replace(plan, versus=None)))
+    width = alone[0].shape[1]
+    assert both[0].shape[1] > 2 * width - 4
+    # the left panel is the fifo-list set's own video (held at its last frame if it ends first)
+    for k, frame in enumerate(both):
+        np.testing.assert_array_equal(frame[:, :width], alone[min(k, len(alone) - 1)])
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--runs", "1,41", "-o", "v.mp4"], "run 41 is out of range: the set has runs 1 to 40"),
+        (["--runs", "0", "-o", "v.mp4"], "run 0 is out of range"),
+        (["--runs", "1", "-o", "v.mp4", "--overlay", "heat"], "unknown overlay 'heat'"),
+        (["--runs", "1", "-o", "v.mp4", "--policy", "greedy", "--overlay", "tabu"], "capability"),
+        (["--runs", "1", "-o", "no/such/folder/v.mp4"], "cannot write -o no/such/folder/v.mp4"),
+        (["--runs", "1", "-o", "v.avi"], "cannot tell the video format"),
+        (["--runs", "1,2", "-o", "v.mp4", "--side-by-side", "--versus", "greedy"], "choose one"),
+        (["--runs", "1", "-o", "v.mp4", "--side-by-side"], "2 to 4 runs"),
+        (["--runs", "one", "-o", "v.mp4"], "is not a list of run numbers"),
+        (["--runs", "1", "-o", "v.mp4", "--every", "0"], "--every 0 must be at least 1"),
+        (["--runs", "1", "-o", "v.mp4", "--robot", "3", "--overlay", "max-q-0"], "robots 0 to 2"),
+    ],
+)
+def test_bad_record_arguments_get_one_line_and_exit_2(
+    args, message, tmp_path: Path, monkeypatch, capsys
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    assert main(["record", "--steps", "100", *args]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("forage record: error:"), lines
+    assert message in lines[0]
+    assert list(tmp_path.iterdir()) == []  # nothing written
+
+
+def test_a_bad_record_option_exits_2_from_the_shell(tmp_path: Path) -> None:
+    done = subprocess.run(
+        [*FORAGE, "record", "--runs", "1", "-o", "v.mp4", "--fps", "fast"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
+    assert done.returncode == 2 and "invalid float value: 'fast'" in done.stderr
+
+
+def test_record_from_the_command_line(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "clip.mp4"
+    code = main(
+        [
+            "record",
+            "--policy",
+            "fifo-list",
+            "--seed",
+            "1",
+            "--runs",
+            "1,2",
+            "--param",
+            "runs=2",
+            "--steps",
+            "120",
+            "--every",
+            "20",
+            "--overlay",
+            "visited",
+            "-o",
+            str(out),
+        ]
+    )
+    assert code == 0
+    said = capsys.readouterr().out
+    assert f"wrote {out}" in said and "frames/s" in said
+    assert imageio.get_reader(out).count_frames() > 2
+
+
+# --- forage run: the trajectory figure and the event log ---------------------------------------
+
+
+def test_run_writes_the_trajectory_and_the_event_log(tmp_path: Path) -> None:
+    out = tmp_path / "set"
+    args = ["run", "--policy", "greedy", "--runs", "3", "--steps", "500", "--seed", "3"]
+    assert main([*args, "--events", "--out", str(out)]) == 0
+    runs = pd.read_csv(out / "runs.csv")
+    events = pd.read_csv(out / "events.csv")
+    assert tuple(events.columns) == EVENT_COLUMNS
+    counted = events.groupby(["run", "kind"]).size().unstack(fill_value=0)
+    counted = counted.reindex(runs["run"], fill_value=0)
+    assert counted["collision"].tolist() == runs["collisions"].tolist()
+    assert counted["deposit"].tolist() == runs["pucks_home"].tolist()
+    model = ForagingModel(policy="greedy", runs=3, steps_per_run=500, rng=3, events=True)
+    model.run_set()  # the Mesa driver logs the same events
+    expected = model.events_frame().astype({"kind": str})
+    pd.testing.assert_frame_equal(events, expected, check_dtype=False)
+    picture = iio.imread(out / "trajectory.png")
+    assert picture.ndim == 3 and picture.shape[1] > picture.shape[0] > 400
+    assert main([*args, "--out", str(tmp_path / "quiet")]) == 0
+    assert not (tmp_path / "quiet" / "events.csv").exists()
+    assert (tmp_path / "quiet" / "trajectory.png").exists()
+
+
+def test_observed_visits_add_up_to_the_runs() -> None:
+    scenario = ForagingScenario(policy="epsilon-greedy", runs=4, steps_per_run=800, robots=4)
+    chunks: list[pd.DataFrame] = []
+    seen = observe_set(scenario, 11, events=chunks.append)
+    assert seen.runs == 4 and seen.steps == int(simulate_set(scenario, 11).runs["steps"].sum())
+    assert seen.visits.sum() == seen.steps * scenario.robots  # every robot, every round
+    assert not seen.visits[:, seen.obstacle].any()  # nobody stands on a box
+    kinds = pd.concat(chunks, ignore_index=True)["kind"].astype(str)
+    # a pickup puts a robot in Grabbing for one round, a delivery in Deposit
+    assert seen.visits[rules.GRABBING].sum() == (kinds == "pickup").sum()
+    assert seen.visits[rules.DEPOSIT_MODE].sum() == (kinds == "deposit").sum()
+    assert seen.q.shape == (4, *seen.obstacle.shape, 2, 4)
