@@ -109,7 +109,7 @@ def trajectory_figure(seen: Observed, title: str, path: Path) -> None:
         top = max(1.0, float(visits.max()))
         arena(axes[mode], visits, "robot-rounds", "magma", LogNorm(vmin=1, vmax=top, clip=True))
         share = visits.sum() / max(1, seen.visits.sum())
-        axes[mode].set_title(f"{mode.lower()} ({share:.1%} of robot-rounds)")
+        axes[mode].set_title(f"{mode.lower()}\n{share:.1%} of robot-rounds")  # fits the panel
     for g in (0, 1):
         ax = axes[f"q{g}"]
         best = seen.q[:, :, :, g, :].max(axis=-1).mean(axis=0)
