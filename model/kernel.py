@@ -185,6 +185,7 @@ class Engine:
     """A policy's compiled rules and drivers: what both drivers (and the RL env) call."""
 
     policy: type[Policy]
+    choose: Any  # (me, sight, clock, protocol, params, rng) -> a: the policy's half of decide
     decide: Any  # (sim, i, params, rng) -> (a, forced)
     learn: Any  # (me, move, physics, params, rng)
     robot_step: Any  # (sim, i, params, rng) -> Move
@@ -206,7 +207,8 @@ def _engine(policy: type[Policy], metrics: tuple) -> Engine:
     tag = policy.NAME
     senses = "senses" in policy.CAPABILITIES
     bound = {"policy_choose": internal(policy.choose), "policy_learn": internal(policy.learn)}
-    decide = specialise(rules.decide, tag, inline=True, POLICY_SENSES=senses, **bound)
+    choose = specialise(rules.choose, tag, inline=True, POLICY_SENSES=senses, **bound)
+    decide = specialise(rules.decide, tag, inline=True, choose=choose)
     learn = specialise(rules.learn, tag, inline=True, **bound)
     step = specialise(rules.robot_step, tag, inline=True, decide=decide, learn=learn)
     names = ",".join(name for name, _ in metrics)
@@ -224,6 +226,7 @@ def _engine(policy: type[Policy], metrics: tuple) -> Engine:
     }
     return Engine(
         policy=policy,
+        choose=choose,
         decide=decide,
         learn=learn,
         robot_step=step,

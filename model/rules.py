@@ -8,14 +8,15 @@ does; hence the same seed gives the same trajectory in both drivers.
 
 A robot's step has three phases, each written once:
 
-``decide``  repulsion overrides the policy when another robot is near; otherwise the policy
-            chooses from what the robot senses (``sense``);
+``decide``  repulsion (``repulsion``) overrides the policy when another robot is near;
+            otherwise the policy chooses (``choose``) from what the robot senses (``sense``);
 ``act``     the move, its reward, the world's update (pucks, occupancy, visits, counts, mode,
             the event log);
 ``learn``   Q-learning (eq. 15), then the policy's own bookkeeping.
 
-``decide``, ``learn`` and ``robot_step`` (all three in a row) are templates compiled once per
-policy by ``model.kernel.engine``, which binds ``policy_choose`` and ``policy_learn``.
+``choose``, ``decide``, ``learn`` and ``robot_step`` (all three phases in a row) are templates
+compiled once per policy by ``model.kernel.engine``, which binds ``policy_choose`` and
+``policy_learn``. The RL environments (``swarm_forage.envs``) call the same phases one at a time.
 """
 
 from __future__ import annotations
@@ -384,9 +385,15 @@ def reset_world(sim, rng):
 
 
 @rule
+def all_home(tally, n_pucks):
+    """Every puck is home: the run is won (an RL episode terminates, rather than truncates)."""
+    return tally[PUCKS_HOME] >= n_pucks
+
+
+@rule
 def run_over(tally, clock, n_pucks, protocol):
     """A run ends when every puck is home, or when the next move would not fit its budget."""
-    if tally[PUCKS_HOME] >= n_pucks:
+    if all_home(tally, n_pucks):
         return True
     return clock[RUN_STEP] + protocol.move_steps > protocol.steps_per_run
 
@@ -484,21 +491,43 @@ def act(sim, i, a, forced):
     return Move(a, forced, event, r, x, z, g, nx, nz, ng)
 
 
+@rule(inline=True)
+def repulsion(sim, i, rng):
+    """Repulsion's half of ``decide``: the action it imposes on robot ``i`` now, or -1.
+
+    -1 when no other robot is near, or when robot ``i`` carries a puck and repulsion applies
+    only while searching (``repulsion_scope``). Its draws (ties) come before the policy's.
+    """
+    if sim.physics.repulsion_searching_only and sim.swarm.carrying[i] == 1:
+        return -1
+    grid = cells(sim.world, sim.floor)
+    return repulsion_action(grid, sim.swarm.pos, i, sim.physics.repulsion_r2, rng)
+
+
+def choose(me, sight, clock, protocol, params, rng):
+    """The policy's half of ``decide``: its action when repulsion has not decided.
+
+    ``sight`` is what the robot senses (``sense``); a policy that does not sense gets
+    ``unsensed`` instead. The policy also sees the clock ``t`` of eq. (6). Compiled per policy
+    by ``engine``; the RL environment's ``PolicyAgent`` calls it too.
+    """
+    if not POLICY_SENSES:
+        sight = unsensed(me.x, me.z, me.g)
+    return policy_choose(me, sight, params, policy_clock(clock, protocol), rng)
+
+
 def decide(sim, i, params, rng):
     """Robot ``i``'s action: repulsion's when another robot is near, else the policy's.
 
     Returns ``(a, forced)``. The policy sees the robot's own state and arrays, what it senses
     (only if the policy ``SENSES``) and the clock ``t``. Compiled per policy by ``engine``.
     """
-    grid = cells(sim.world, sim.floor)
+    a = repulsion(sim, i, rng)
+    if a >= 0:
+        return a, True
     me = robot(sim.swarm, i)
-    if not (sim.physics.repulsion_searching_only and me.g == 1):
-        a = repulsion_action(grid, sim.swarm.pos, i, sim.physics.repulsion_r2, rng)
-        if a >= 0:
-            return a, True
-    sight = sense(grid, me.x, me.z, me.g) if POLICY_SENSES else unsensed(me.x, me.z, me.g)
-    t = policy_clock(sim.floor.clock, sim.protocol)
-    return policy_choose(me, sight, params, t, rng), False
+    sight = sense(cells(sim.world, sim.floor), me.x, me.z, me.g)
+    return choose(me, sight, sim.floor.clock, sim.protocol, params, rng), False
 
 
 def learn(me, move, physics, params, rng):

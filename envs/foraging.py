@@ -1,0 +1,267 @@
+"""The foraging task as a PettingZoo AEC environment: robots act one at a time, as in the model.
+
+Each round every robot acts once, in an order shuffled at the round's start; each sees the moves
+of those before it. That is ``ForagingModel.step`` exactly, and the AEC API expresses it:
+``agent_selection`` is the next robot of the shuffled order. When a robot becomes the selected
+agent the environment computes, with the rulebook's own rules, what the paper's robot has at
+that moment, and puts it in ``infos[agent]``:
+
+``repulsion``  the action repulsion imposes on this step (another robot within 300 mm), or -1
+               when the agent's own action counts. Whatever action is given, a repelled robot
+               takes this one;
+``sight``      what the robot senses (the paper's "available states S_t"): a ``Sight`` record,
+               ``sight.x[a], sight.z[a], sight.g[a]`` the state action a would lead to.
+
+After its step, ``infos[agent]`` holds what the step did, for off-policy learners:
+
+``action``     the action actually taken (repulsion's when it decided);
+``repelled``   whether repulsion chose it;
+``event``      ``"moved"``, ``"collided"``, ``"picked"`` or ``"deposited"``.
+
+Rewards are the paper's (``model.rules.reward``): each robot's own move's, in ``rewards`` right
+after its step and as the cumulative reward ``last()`` returns at its next turn. An episode is
+one run: every agent terminates when every puck is home, and is truncated when the run's budget
+of ``steps_per_run`` time-steps is spent (the next round would not fit; a round takes
+``move_steps`` time-steps). Both are decided at the end of a round, as in the model; the last
+infos carry the run's ``metrics`` (``ForagingModel.runs_frame``'s row).
+
+Same seed, same trajectory as ``ForagingModel``: the environment draws from one Generator
+(``np_random``, seeded by ``reset(seed=...)`` as Gymnasium seeds, i.e. as
+``np.random.default_rng(seed)``) in the model's order. An agent that draws from ``np_random``
+between ``agent_selection`` and ``step`` and after ``step`` (as ``PolicyAgent`` does) draws
+where the model's policy would: the next robot is selected (shuffle and repulsion draws) only
+when ``agent_selection`` is next read.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import AECEnv
+
+from swarm_forage.envs.task import EVENTS, Task
+from swarm_forage.errors import UsageError
+
+METADATA = {
+    "name": "foraging_v0",
+    "render_modes": ["human", "rgb_array", "ansi"],
+    "render_fps": 10,
+    "is_parallelizable": True,
+}
+
+
+def action_value(agent: str, action: Any) -> int:
+    """An action as an int in 0..3, or ``UsageError`` saying what is wrong with it."""
+    if isinstance(action, np.ndarray) and action.shape in ((), (1,)):
+        action = action.reshape(()).item() if action.dtype.kind in "iu" else action
+    if isinstance(action, bool | np.bool_) or not isinstance(action, int | np.integer):
+        raise UsageError(
+            f"{agent}'s action must be an integer 0-3 (NORTH, SOUTH, EAST, WEST), "
+            f"not {action!r} ({type(action).__name__})"
+        )
+    if not 0 <= action < 4:
+        raise UsageError(
+            f"{agent}'s action must be 0-3 (NORTH, SOUTH, EAST, WEST), not {int(action)}"
+        )
+    return int(action)
+
+
+class ForagingEnv(AECEnv):
+    """The paper's foraging task, robot by robot (``foraging_v0.env()`` wraps it).
+
+    Keywords: ``observation`` (``"state"``: the paper's (x, z, G) as a ``MultiDiscrete``;
+    ``"local"``: an egocentric ``view`` x ``view`` window of walls, pucks, other robots and home,
+    and G, as a ``Box`` of shape (5, view, view)); ``repulsion`` (default True, as in the paper);
+    ``max_cycles`` (rounds per episode, PettingZoo's name for ``steps_per_run / move_steps``);
+    ``render_mode``; and every model parameter by its name (``ForagingScenario``: ``robots``,
+    ``pucks``, ``map``, ``puck_placement``, the rewards, ``steps_per_run``, ``move_steps``...).
+    """
+
+    metadata = METADATA
+
+    def __init__(
+        self,
+        render_mode: str | None = None,
+        observation: str = "state",
+        view: int = 7,
+        repulsion: bool = True,
+        max_cycles: int | None = None,
+        **params: Any,
+    ) -> None:
+        super().__init__()
+        if render_mode is not None and render_mode not in METADATA["render_modes"]:
+            modes = ", ".join(METADATA["render_modes"])
+            raise UsageError(f"render_mode must be one of {modes} or None, not {render_mode!r}")
+        self.render_mode = render_mode
+        self.task = Task(observation, view, repulsion, max_cycles, **params)
+        self.scenario = self.task.scenario
+        self.possible_agents = list(self.task.agents)
+        self._index = {agent: i for i, agent in enumerate(self.possible_agents)}
+        self.observation_spaces = {a: self.task.observation_space() for a in self.possible_agents}
+        self.action_spaces = {a: self.task.action_space() for a in self.possible_agents}
+        self.agents: list[str] = []
+        self._agent_selection: str | None = None
+        self._pending = False  # the next agent is yet to be selected (see agent_selection)
+        self._turn = 0  # the selected robot's place in the round's order
+        self._forced = -1
+        self._rewarded: str | None = None
+        self._has_reset = False
+
+    # --- the API's spaces -----------------------------------------------------------------
+
+    def observation_space(self, agent: str) -> spaces.Space:
+        return self.observation_spaces[agent]
+
+    def action_space(self, agent: str) -> spaces.Space:
+        return self.action_spaces[agent]
+
+    @property
+    def np_random(self) -> np.random.Generator:
+        """The one Generator every draw comes from (set by ``reset(seed=...)``)."""
+        if self.task.rng is None:
+            self.task.seed(None)
+        return self.task.rng
+
+    @np_random.setter
+    def np_random(self, rng: np.random.Generator) -> None:
+        self.task.use(rng)
+
+    # --- the selected agent ---------------------------------------------------------------
+
+    @property
+    def agent_selection(self) -> str:
+        """The agent to act next. Reading it selects the next robot if a step has been taken.
+
+        Selecting is where the round's shuffle and repulsion's ties are drawn, so it waits
+        until it is asked for: after ``step``, an agent's own draws (learning) come first.
+        """
+        if self._pending:
+            self._select()
+        return self._agent_selection
+
+    @agent_selection.setter
+    def agent_selection(self, agent: str) -> None:  # PettingZoo's dead steps move it
+        self._agent_selection = agent
+        self._pending = False
+
+    def _select(self) -> None:
+        i, forced, sight = self.task.select(self._turn)
+        agent = self.possible_agents[i]
+        self._forced = forced
+        self._agent_selection = agent
+        self._pending = False
+        self.infos[agent] = {**self.infos[agent], "repulsion": forced, "sight": sight}
+
+    # --- the protocol ---------------------------------------------------------------------
+
+    def reset(self, seed: int | None = None, options: dict | None = None) -> None:
+        """Start an episode: a run. A seed starts a new set (fresh Generator, fresh clock)."""
+        task = self.task
+        if seed is not None or task.rng is None:
+            task.seed(seed)
+        task.begin_run()
+        self.agents = self.possible_agents[:]
+        self.rewards = dict.fromkeys(self.agents, 0.0)
+        self._cumulative_rewards = dict.fromkeys(self.agents, 0.0)
+        self.terminations = dict.fromkeys(self.agents, False)
+        self.truncations = dict.fromkeys(self.agents, False)
+        self.infos = {agent: {} for agent in self.agents}
+        self._skip_agent_selection = None
+        self._turn = 0
+        self._rewarded = None
+        self._pending = True
+        self._has_reset = True
+        if self.render_mode == "human":
+            self.render()
+
+    def step(self, action: Any) -> None:
+        """The selected agent acts (or, once its episode is over, is removed with ``None``)."""
+        if not self._has_reset:
+            raise UsageError("call reset() before step()")
+        if not self.agents:
+            raise UsageError("the episode is over: call reset() to start the next one")
+        agent = self.agent_selection
+        if self.terminations[agent] or self.truncations[agent]:
+            if action is not None:
+                raise UsageError(
+                    f"{agent}'s episode is over: step it with None (PettingZoo's last step), "
+                    "then reset()"
+                )
+            self._was_dead_step(None)
+            return
+        a = action_value(agent, action)
+        forced = self._forced
+        taken = forced if forced >= 0 else a
+        last = self._turn == len(self.agents) - 1
+        r, event, over, won = self.task.take(self._index[agent], taken, forced >= 0, last)
+        if self._rewarded is not None:
+            self.rewards[self._rewarded] = 0.0
+        self.rewards[agent] = r
+        self._cumulative_rewards[agent] = r
+        self._rewarded = agent
+        self.infos[agent] = {"action": taken, "repelled": forced >= 0, "event": EVENTS[event]}
+        if not last:
+            self._turn += 1
+            self._pending = True
+            return
+        self._turn = 0
+        if over:
+            self._end(won)
+        else:
+            self._pending = True
+        if self.render_mode == "human":
+            self.render()
+
+    def _end(self, won: bool) -> None:
+        """The run is over: every agent terminates (all pucks home) or is truncated."""
+        metrics = self.task.close_run()
+        for agent in self.agents:
+            self.terminations[agent] = won
+            self.truncations[agent] = not won
+            self.infos[agent] = {**self.infos[agent], "metrics": dict(metrics)}
+        self.agent_selection = self.agents[0]
+
+    def observe(self, agent: str) -> np.ndarray:
+        return self.task.observe(self._index[agent])
+
+    def robot_state(self, agent: str) -> np.ndarray:
+        """The agent's state (x, z, G), whatever it observes: what a Q-table is indexed by."""
+        return self.task.state(self._index[agent])
+
+    @property
+    def clock(self) -> np.ndarray:
+        """The set's clock (``model.state`` slots; read-only): what a policy's schedule reads."""
+        view = self.task.sim.floor.clock.view()
+        view.flags.writeable = False
+        return view
+
+    @property
+    def run(self) -> int:
+        """The episode's run number in the set, from 1."""
+        return self.task.run
+
+    @property
+    def sets(self) -> int:
+        """Seeded resets so far (each starts a new set)."""
+        return self.task.sets
+
+    # --- drawing --------------------------------------------------------------------------
+
+    def render(self) -> np.ndarray | str | None:
+        """``rgb_array``: an (H, W, 3) uint8 frame; ``ansi``: the text map; ``human``: prints it."""
+        if self.render_mode is None:
+            return None
+        if not self._has_reset:
+            raise UsageError("call reset() before render()")
+        if self.render_mode == "rgb_array":
+            return self.task.rgb()
+        text = self.task.text()
+        if self.render_mode == "ansi":
+            return text
+        print(text)
+        return None
+
+    def close(self) -> None:
+        """Nothing to release: drawing needs no window."""

@@ -1,0 +1,163 @@
+"""The foraging task as a PettingZoo parallel environment, for learners that act simultaneously.
+
+Every robot's action for the round is given at once; they are applied as the AEC environment
+(and the model) applies them: one robot at a time, in an order shuffled at the round's start,
+each robot's move resolved against the moves of those before it, and repulsion overriding a
+robot's action when another robot is within 300 mm *at its turn*. So two robots heading for one
+free cell do not both get it: the first in the round's order moves there, the second collides.
+``infos[agent]`` says what each did: ``action`` (taken), ``repelled``, ``event`` and ``turn``
+(its place in the round's order, 0 first).
+
+Fed the same actions round by round, the parallel and the AEC environment give the same
+trajectory for one seed (the parallel round is the AEC round's ``select`` and ``take``, in one
+compiled call). Rewards, termination, truncation and the last infos' ``metrics`` are as in the
+AEC environment (``envs.foraging``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+
+from swarm_forage.envs import steps
+from swarm_forage.envs.foraging import METADATA, action_value
+from swarm_forage.envs.task import EVENTS, Task
+from swarm_forage.errors import UsageError
+
+
+class ForagingParallelEnv(ParallelEnv):
+    """The paper's foraging task, every robot's action per round at once.
+
+    Takes the keywords of ``envs.foraging.ForagingEnv``.
+    """
+
+    metadata = METADATA
+
+    def __init__(
+        self,
+        render_mode: str | None = None,
+        observation: str = "state",
+        view: int = 7,
+        repulsion: bool = True,
+        max_cycles: int | None = None,
+        **params: Any,
+    ) -> None:
+        if render_mode is not None and render_mode not in METADATA["render_modes"]:
+            modes = ", ".join(METADATA["render_modes"])
+            raise UsageError(f"render_mode must be one of {modes} or None, not {render_mode!r}")
+        self.render_mode = render_mode
+        self.task = Task(observation, view, repulsion, max_cycles, **params)
+        self.scenario = self.task.scenario
+        self.possible_agents = list(self.task.agents)
+        self.observation_spaces = {a: self.task.observation_space() for a in self.possible_agents}
+        self.action_spaces = {a: self.task.action_space() for a in self.possible_agents}
+        self.agents: list[str] = []
+        n = self.task.robots
+        self._actions = np.zeros(n, np.int64)
+        self._play = steps.direct(
+            steps.play_round,
+            self.task.sim,
+            self._actions,
+            np.zeros(n),
+            np.zeros((n, 4), np.int64),
+            self.task.handle,
+        )
+
+    def observation_space(self, agent: str) -> spaces.Space:
+        return self.observation_spaces[agent]
+
+    def action_space(self, agent: str) -> spaces.Space:
+        return self.action_spaces[agent]
+
+    @property
+    def np_random(self) -> np.random.Generator:
+        """The one Generator every draw comes from (set by ``reset(seed=...)``)."""
+        if self.task.rng is None:
+            self.task.seed(None)
+        return self.task.rng
+
+    @np_random.setter
+    def np_random(self, rng: np.random.Generator) -> None:
+        self.task.use(rng)
+
+    def reset(
+        self, seed: int | None = None, options: dict | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, dict]]:
+        """Start an episode (a run); a seed starts a new set. Returns observations and infos."""
+        task = self.task
+        if seed is not None or task.rng is None:
+            task.seed(seed)
+        task.begin_run()
+        self.agents = self.possible_agents[:]
+        seen = task.observe_all()
+        if self.render_mode == "human":
+            self.render()
+        return {a: seen[i] for i, a in enumerate(self.agents)}, {a: {} for a in self.agents}
+
+    def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
+        """One round: every robot's action applied in the round's shuffled order."""
+        if not self.agents:
+            raise UsageError("the episode is over (or not begun): call reset()")
+        if not isinstance(actions, dict):
+            raise UsageError(f"actions must be a dict of agent -> action, not {actions!r}")
+        if len(actions) != len(self.agents) or actions.keys() != set(self.agents):
+            missing = sorted(set(self.agents) - set(actions))
+            if missing:
+                raise UsageError(f"no action for {missing[0]} (every live agent acts each round)")
+            unknown = sorted(str(a) for a in set(actions) - set(self.agents))
+            raise UsageError(f"{unknown[0]} is not an agent of this episode")
+        for i, agent in enumerate(self.agents):
+            self._actions[i] = action_value(agent, actions[agent])
+        task = self.task
+        n = task.robots
+        rewards = np.zeros(n)
+        moves = np.zeros((n, 4), np.int64)
+        over, won = self._play(task.sim, self._actions, rewards, moves, task.handle)
+        seen = task.observe_all()
+        agents = self.agents
+        infos = {
+            a: {
+                "action": int(moves[i, 0]),
+                "repelled": bool(moves[i, 1]),
+                "event": EVENTS[int(moves[i, 2])],
+                "turn": int(moves[i, 3]),
+            }
+            for i, a in enumerate(agents)
+        }
+        if over:
+            metrics = task.close_run()
+            for info in infos.values():
+                info["metrics"] = dict(metrics)
+            self.agents = []
+        observations = {a: seen[i] for i, a in enumerate(agents)}
+        rewarded = dict(zip(agents, rewards.tolist(), strict=True))
+        terminations = dict.fromkeys(agents, bool(over and won))
+        truncations = dict.fromkeys(agents, bool(over and not won))
+        if self.render_mode == "human":
+            self.render()
+        return observations, rewarded, terminations, truncations, infos
+
+    def render(self) -> np.ndarray | str | None:
+        """As ``ForagingEnv.render``."""
+        if self.render_mode is None:
+            return None
+        if self.task.rng is None:
+            raise UsageError("call reset() before render()")
+        if self.render_mode == "rgb_array":
+            return self.task.rgb()
+        text = self.task.text()
+        if self.render_mode == "ansi":
+            return text
+        print(text)
+        return None
+
+    def close(self) -> None:
+        """Nothing to release."""
+
+    @property
+    def run(self) -> int:
+        """The episode's run number in the set, from 1."""
+        return self.task.run

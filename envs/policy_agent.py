@@ -1,0 +1,131 @@
+"""The built-in policies as agents of the AEC environment: an example, and the equivalence proof.
+
+A ``PolicyAgent`` owns what a robot of ``ForagingModel`` owns (its Q-table, its policy's table
+and memory) and plays through the environment's API only: at its turn it reads ``last()`` (its
+info's ``repulsion`` and ``sight``), chooses with its policy's compiled ``choose`` unless
+repulsion decides, steps, then learns with the compiled ``learn`` (Q-learning, eq. 15, then the
+policy's bookkeeping) from ``rewards`` and ``infos`` right after ``step``. Those are the phases of
+``model.rules.robot_step``, drawn from the environment's Generator in the model's order, so
+three PolicyAgents on the environment give the model's runs exactly (``tests/test_envs_same_task``).
+
+    env = foraging_v0.env()
+    env.reset(seed=7)
+    robots = {agent: PolicyAgent("fifo-list", env, agent) for agent in env.possible_agents}
+    for agent in env.agent_iter():
+        robots[agent].play(env)
+
+A seeded ``reset`` starts a new set: the agents start afresh (as a new ``ForagingModel`` does);
+an unseeded one the next run (Q-tables kept, the policy's ``start_run``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from swarm_forage.agents.policies import get_policy
+from swarm_forage.envs.task import EVENT_CODES
+from swarm_forage.errors import UsageError
+from swarm_forage.model.kernel import engine
+from swarm_forage.model.scenario import SCENARIO_PARAMS, ForagingScenario, layout
+from swarm_forage.model.state import Move, Robot, allocate
+
+#: Scenario parameters that are the learner's own: the rest belong to the environment.
+LEARNER_PARAMS = ("alpha", "gamma", "global_t")
+
+
+class PolicyAgent:
+    """Robot ``agent`` of ``env`` learning with the built-in (or registered) ``policy``.
+
+    ``params`` are the learner's: ``alpha``, ``gamma``, ``global_t`` and the policy's own (e.g.
+    ``epsilon``); the others default to the environment's scenario.
+    """
+
+    def __init__(self, policy: str, env: Any, agent: str, **params: Any) -> None:
+        raw = env.unwrapped
+        if agent not in raw.possible_agents:
+            raise UsageError(f"{agent!r} is not an agent of this environment")
+        world = {p.name for p in SCENARIO_PARAMS} - set(LEARNER_PARAMS) - {"policy"}
+        theirs = sorted(world & set(params))
+        if theirs:
+            raise UsageError(f"{theirs[0]} is the environment's parameter, not the learner's")
+        try:
+            cls = get_policy(policy)
+            values = {**raw.scenario.params(), **params, "policy": cls.NAME}
+            self.scenario = ForagingScenario(**values)
+        except ValueError as err:
+            raise UsageError(str(err)) from None
+        self.agent = agent
+        self.index = raw.possible_agents.index(agent)
+        self.policy = cls
+        self.engine = engine(cls)
+        self.params = cls.pack(self.scenario)
+        own = allocate(self.scenario, layout(self.scenario), cls)
+        self.physics, self.protocol = own.physics, own.protocol
+        self.q = own.swarm.q[self.index]
+        self.table = own.swarm.table[self.index]
+        self.memory = own.swarm.memory[self.index]
+        self._set = -1  # the environment's set and run this agent last played in
+        self._run = -1
+        self._start_set()
+
+    def _me(self, state: np.ndarray) -> Robot:
+        x, z, g = (int(v) for v in state)
+        return Robot(self.index, x, z, g, self.q, self.table, self.memory)
+
+    def _start_set(self) -> None:
+        """Fresh tables (Q zero, or the policy's ``start_set``), as a new model starts."""
+        self.q[:] = 0.0
+        self.table[:] = 0.0
+        self.memory[:] = 0
+        self.policy.start_set(self._me(np.zeros(3, np.int64)), self.params)
+
+    def _follow(self, raw: Any) -> None:
+        """A new set or run of the environment: start the set, or the run, as the model does."""
+        if raw.sets != self._set:
+            if self._set != -1:
+                self._start_set()
+            self._set = raw.sets
+            self._run = -1
+        if raw.run != self._run:
+            self._run = raw.run
+            self.policy.start_run(self._me(np.zeros(3, np.int64)), self.params)
+
+    def play(self, env: Any) -> None:
+        """Its turn: choose (unless repulsion decides), step, learn. Call when it is selected."""
+        raw = env.unwrapped
+        if raw.agent_selection != self.agent:
+            raise UsageError(f"it is {raw.agent_selection}'s turn, not {self.agent}'s")
+        _, _, terminated, truncated, info = env.last(observe=False)
+        if terminated or truncated:
+            env.step(None)
+            return
+        self._follow(raw)
+        me = self._me(raw.robot_state(self.agent))
+        a = info["repulsion"]
+        if a < 0:
+            clock = raw.clock
+            a = self.engine.choose(
+                me, info["sight"], clock, self.protocol, self.params, raw.np_random
+            )
+        env.step(int(a))
+        self.learn(raw, me)
+
+    def learn(self, raw: Any, me: Robot) -> None:
+        """Learn from the step just taken: ``me`` is the robot as it was before it."""
+        done = raw.infos[self.agent]
+        nx, nz, ng = (int(v) for v in raw.robot_state(self.agent))
+        move = Move(
+            done["action"],
+            done["repelled"],
+            EVENT_CODES[done["event"]],
+            raw.rewards[self.agent],
+            me.x,
+            me.z,
+            me.g,
+            nx,
+            nz,
+            ng,
+        )
+        self.engine.learn(me, move, self.physics, self.params, raw.np_random)

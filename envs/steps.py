@@ -1,0 +1,227 @@
+"""The environments' compiled steps: the rulebook's phases, one robot's turn at a time.
+
+The RL environments run the rules both drivers run (``model.rules``), in the same order and
+drawing from the same ``Generator``, so that a seed gives the model's trajectory:
+
+``begin_run``   a run begins: ``reset_world`` (random pucks are drawn here);
+``select``      the k-th robot of the round becomes the selected agent: at the round's start the
+                order is shuffled (``activation_order``); then repulsion's verdict
+                (``repulsion``, with its tie draws) and what the robot senses (``sense``);
+``take``        its action is applied (``act``); after the round's last robot the clock
+                advances (``tick``) and the run may be over (``run_over``, ``all_home``);
+``play_round``  the parallel environment's round: ``select`` then ``take`` for every robot in
+                the shuffled order, each robot's action given beforehand.
+
+A policy's own draws (``choose``, ``learn``) fall between ``select`` and ``take`` and after
+``take``: the environment calls ``select`` only when its next agent is asked for
+(``ForagingEnv.agent_selection``), so a ``PolicyAgent`` learns before the next robot's draws.
+
+Calling compiled code from Python costs what numba's dispatch costs: typing a record of two
+dozen arrays (about 17 us) and unboxing a numpy ``Generator`` (about 15 us, three
+``ctypes.cast`` calls). At a few microseconds per agent-step that would be most of the time, so
+the environments call the compiled code for their own fixed argument types directly
+(``direct``) and pass the Generator as the addresses of its bit generator (``rng_handle``),
+from which ``generator`` rebuilds numba's Generator in compiled code. Both read and advance
+the one bit generator state numpy's Generator holds: draws interleave exactly.
+"""
+
+from __future__ import annotations
+
+import ctypes
+from collections.abc import Callable
+from typing import Any
+
+import numba
+import numpy as np
+from numba import types
+from numba.core import cgutils
+from numba.extending import intrinsic
+
+from swarm_forage.model.jit import internal, rule, specialise
+from swarm_forage.model.rules import (
+    act,
+    activation_order,
+    all_home,
+    cells,
+    repulsion,
+    reset_world,
+    run_over,
+    sense,
+    tick,
+)
+
+#: The bit generator's fields ``rng_handle`` carries, in numba's order of the record it rebuilds.
+_FIELDS = ("state_address", "state", "fnptr_next_uint64", "fnptr_next_uint32", "fnptr_next_double")
+#: Channels of the local view, in order (``local_view``).
+VIEW_CHANNELS = ("walls", "pucks", "robots", "home", "carrying")
+
+
+def rng_handle(rng: np.random.Generator) -> tuple[int, int, int, int, int]:
+    """The addresses of ``rng``'s bit generator: its state and its three ``next_*`` functions.
+
+    Valid while ``rng`` lives; whoever holds the handle must hold ``rng`` too.
+    """
+    bits = rng.bit_generator.ctypes
+
+    def address(fn: Any) -> int:
+        return ctypes.cast(fn, ctypes.c_void_p).value
+
+    return (
+        int(bits.state_address),
+        int(bits.state.value),
+        address(bits.next_uint64),
+        address(bits.next_uint32),
+        address(bits.next_double),
+    )
+
+
+@intrinsic
+def generator(typingctx, handle):
+    """numba's ``Generator`` over the bit generator whose addresses ``handle`` holds.
+
+    The same record numba builds when a numpy Generator is passed in from Python, without its
+    reference to the Python object (the rules never use it; they are compiled without
+    reference counting).
+    """
+    generator_type = types.NumPyRandomGeneratorType("generator")
+    bits_type = types.NumPyRandomBitGeneratorType("bit_generator")
+
+    def codegen(context, builder, signature, args):
+        bits = cgutils.create_struct_proxy(bits_type)(context, builder)
+        for k, name in enumerate(_FIELDS):
+            setattr(bits, name, builder.extract_value(args[0], k))
+        made = cgutils.create_struct_proxy(generator_type)(context, builder)
+        made.bit_generator = bits._getvalue()
+        return made._getvalue()
+
+    return generator_type(handle), codegen
+
+
+def direct(dispatcher: Any, *args: Any) -> Callable[..., Any]:
+    """``dispatcher``'s compiled code for the types of ``args``, callable without dispatch.
+
+    Only for later arguments of exactly these types: the environment's own records, which
+    never change type. Compiles (or loads from numba's cache) once.
+    """
+    signature = tuple(numba.typeof(a) for a in args)
+    dispatcher.compile(signature)
+    return dispatcher.overloads[signature].entry_point
+
+
+# --- the turns -------------------------------------------------------------------------------
+
+
+def _begin_run(sim, handle):
+    """A run begins: pucks back on the floor (or drawn anew), robots at their starts."""
+    reset_world(sim, generator(handle))
+
+
+begin_run = specialise(_begin_run, "env", reset_world=internal(reset_world))
+
+
+@rule(inline=True)
+def select(sim, k, handle):
+    """The k-th robot of the round is up: ``(i, forced, sight)``.
+
+    At the round's start (k = 0) the order is shuffled. ``forced`` is repulsion's action for
+    robot ``i`` (-1: the robot's own choice counts); ``sight`` is what it senses.
+    """
+    rng = generator(handle)
+    order = sim.swarm.order
+    if k == 0:
+        activation_order(order, rng)
+    i = order[k]
+    forced = repulsion(sim, i, rng)
+    x, z, g = sim.swarm.pos[i, 0], sim.swarm.pos[i, 1], sim.swarm.carrying[i]
+    return i, forced, sense(cells(sim.world, sim.floor), x, z, g)
+
+
+@rule(inline=True)
+def take(sim, i, a, forced, last):
+    """Robot ``i`` takes action ``a``: ``(reward, event, over, won)``.
+
+    ``last``: the round's last robot; then the clock advances and ``over`` says whether the
+    run is over, ``won`` whether every puck is home.
+    """
+    move = act(sim, i, a, forced)
+    over = False
+    won = False
+    if last:
+        tick(sim.floor.clock, sim.protocol)
+        over = run_over(sim.floor.tally, sim.floor.clock, sim.world.n_pucks, sim.protocol)
+        won = all_home(sim.floor.tally, sim.world.n_pucks)
+    return move.r, move.event, over, won
+
+
+@rule
+def play_round(sim, actions, rewards, moves, handle):
+    """A round with every robot's action given: each in the shuffled order, as in the AEC env.
+
+    ``actions[i]`` is robot i's; repulsion may override it. Writes ``rewards[i]`` and
+    ``moves[i]`` = (action taken, repelled, event, turn in the round). Returns ``(over, won)``.
+    """
+    n = sim.swarm.order.shape[0]
+    over = False
+    won = False
+    for k in range(n):
+        i, forced, _ = select(sim, k, handle)
+        a = forced if forced >= 0 else actions[i]
+        r, event, over, won = take(sim, i, a, forced >= 0, k == n - 1)
+        rewards[i] = r
+        moves[i, 0] = a
+        moves[i, 1] = forced >= 0
+        moves[i, 2] = event
+        moves[i, 3] = k
+    return over, won
+
+
+# --- what robots observe ---------------------------------------------------------------------
+
+
+@rule
+def local_view(sim, i, out):
+    """Robot i's egocentric view into ``out[channel, row, column]`` (``VIEW_CHANNELS``).
+
+    The robot is at the centre; row 0 is north, column 0 west, as the rendered arena. Outside
+    the arena counts as wall; ``robots`` marks the others; ``carrying`` is G everywhere.
+    """
+    grid = cells(sim.world, sim.floor)
+    width, height = grid.obstacle.shape
+    k = out.shape[1]
+    r = k // 2
+    x0 = sim.swarm.pos[i, 0]
+    z0 = sim.swarm.pos[i, 1]
+    g = float(sim.swarm.carrying[i])
+    for row in range(k):
+        z = z0 + r - row
+        for col in range(k):
+            x = x0 - r + col
+            out[4, row, col] = g
+            if x < 0 or z < 0 or x >= width or z >= height:
+                out[0, row, col] = 1.0
+                out[1, row, col] = 0.0
+                out[2, row, col] = 0.0
+                out[3, row, col] = 0.0
+            else:
+                j = grid.occupant[x, z]
+                out[0, row, col] = 1.0 if grid.obstacle[x, z] else 0.0
+                out[1, row, col] = 1.0 if grid.puck[x, z] else 0.0
+                out[2, row, col] = 1.0 if j >= 0 and j != i else 0.0
+                out[3, row, col] = 1.0 if grid.home[x, z] else 0.0
+
+
+@rule
+def local_views(sim, out):
+    """Every robot's ``local_view``, ``out[i]`` for robot i."""
+    for i in range(out.shape[0]):
+        local_view(sim, i, out[i])
+
+
+@rule
+def states(sim, out):
+    """Every robot's state (x, z, G) into ``out[i]``."""
+    for i in range(out.shape[0]):
+        out[i, 0] = sim.swarm.pos[i, 0]
+        out[i, 1] = sim.swarm.pos[i, 1]
+        out[i, 2] = sim.swarm.carrying[i]
+
