@@ -15,3 +15,11 @@ except ModuleNotFoundError as err:  # pragma: no cover - depends on the installe
     raise ModuleNotFoundError(
         f"swarm_forage.envs needs {err.name}: pip install 'swarm-forage[rl]'"
     ) from err
+
+from gymnasium.envs.registration import register, registry  # noqa: E402
+
+if "swarm_forage/SingleRobot-v0" not in registry:
+    register(
+        id="swarm_forage/SingleRobot-v0",
+        entry_point="swarm_forage.envs.single:SingleRobotEnv",
+    )

@@ -27,10 +27,12 @@ infos carry the run's ``metrics`` (``ForagingModel.runs_frame``'s row).
 
 Same seed, same trajectory as ``ForagingModel``: the environment draws from one Generator
 (``np_random``, seeded by ``reset(seed=...)`` as Gymnasium seeds, i.e. as
-``np.random.default_rng(seed)``) in the model's order. An agent that draws from ``np_random``
-between ``agent_selection`` and ``step`` and after ``step`` (as ``PolicyAgent`` does) draws
-where the model's policy would: the next robot is selected (shuffle and repulsion draws) only
-when ``agent_selection`` is next read.
+``np.random.default_rng(seed)``) in the model's order. ``step`` selects the next robot (the
+round's shuffle and repulsion's tie draws) in the same compiled call as the move. A learner that
+draws from ``np_random`` after its step, as the built-in policies do (``PolicyAgent``), needs
+those draws to come first: with ``defer_selection=True`` the next robot is selected only when
+``agent_selection`` is next read. Both give the same trajectory for agents that do not draw
+from ``np_random``.
 """
 
 from __future__ import annotations
@@ -41,6 +43,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import AECEnv
 
+from swarm_forage.envs import steps
 from swarm_forage.envs.task import EVENTS, Task
 from swarm_forage.errors import UsageError
 
@@ -54,8 +57,10 @@ METADATA = {
 
 def action_value(agent: str, action: Any) -> int:
     """An action as an int in 0..3, or ``UsageError`` saying what is wrong with it."""
-    if isinstance(action, np.ndarray) and action.shape in ((), (1,)):
-        action = action.reshape(()).item() if action.dtype.kind in "iu" else action
+    if type(action) is int and 0 <= action < 4:  # the common case, first
+        return action
+    if isinstance(action, np.ndarray) and action.shape in ((), (1,)) and action.dtype.kind in "iu":
+        action = action.reshape(()).item()
     if isinstance(action, bool | np.bool_) or not isinstance(action, int | np.integer):
         raise UsageError(
             f"{agent}'s action must be an integer 0-3 (NORTH, SOUTH, EAST, WEST), "
@@ -69,14 +74,15 @@ def action_value(agent: str, action: Any) -> int:
 
 
 class ForagingEnv(AECEnv):
-    """The paper's foraging task, robot by robot (``foraging_v0.env()`` wraps it).
+    """The paper's foraging task, robot by robot (``foraging_v0.env()``).
 
     Keywords: ``observation`` (``"state"``: the paper's (x, z, G) as a ``MultiDiscrete``;
     ``"local"``: an egocentric ``view`` x ``view`` window of walls, pucks, other robots and home,
     and G, as a ``Box`` of shape (5, view, view)); ``repulsion`` (default True, as in the paper);
     ``max_cycles`` (rounds per episode, PettingZoo's name for ``steps_per_run / move_steps``);
-    ``render_mode``; and every model parameter by its name (``ForagingScenario``: ``robots``,
-    ``pucks``, ``map``, ``puck_placement``, the rewards, ``steps_per_run``, ``move_steps``...).
+    ``defer_selection`` (see the module's doc); ``render_mode``; and every model parameter by
+    its name (``ForagingScenario``: ``robots``, ``pucks``, ``map``, ``puck_placement``, the
+    rewards, ``steps_per_run``, ``move_steps``...).
     """
 
     metadata = METADATA
@@ -88,6 +94,7 @@ class ForagingEnv(AECEnv):
         view: int = 7,
         repulsion: bool = True,
         max_cycles: int | None = None,
+        defer_selection: bool = False,
         **params: Any,
     ) -> None:
         super().__init__()
@@ -106,8 +113,14 @@ class ForagingEnv(AECEnv):
         self._pending = False  # the next agent is yet to be selected (see agent_selection)
         self._turn = 0  # the selected robot's place in the round's order
         self._forced = -1
+        self._last_turn = self.task.robots - 1
         self._rewarded: str | None = None
         self._has_reset = False
+        self.defer_selection = bool(defer_selection)
+        task = self.task
+        self._take_then_select = steps.direct(
+            steps.take_then_select, task.sim, 0, 0, False, False, 0, task.handle, task.sight
+        )
 
     # --- the API's spaces -----------------------------------------------------------------
 
@@ -148,6 +161,9 @@ class ForagingEnv(AECEnv):
 
     def _select(self) -> None:
         i, forced, sight = self.task.select(self._turn)
+        self._selected(i, forced, sight)
+
+    def _selected(self, i: int, forced: int, sight: np.ndarray) -> None:
         agent = self.possible_agents[i]
         self._forced = forced
         self._agent_selection = agent
@@ -178,9 +194,9 @@ class ForagingEnv(AECEnv):
 
     def step(self, action: Any) -> None:
         """The selected agent acts (or, once its episode is over, is removed with ``None``)."""
-        if not self._has_reset:
-            raise UsageError("call reset() before step()")
         if not self.agents:
+            if not self._has_reset:
+                raise UsageError("call reset() before step()")
             raise UsageError("the episode is over: call reset() to start the next one")
         agent = self.agent_selection
         if self.terminations[agent] or self.truncations[agent]:
@@ -193,25 +209,36 @@ class ForagingEnv(AECEnv):
             return
         a = action_value(agent, action)
         forced = self._forced
-        taken = forced if forced >= 0 else a
-        last = self._turn == len(self.agents) - 1
-        r, event, over, won = self.task.take(self._index[agent], taken, forced >= 0, last)
+        repelled = forced >= 0
+        taken = forced if repelled else a
+        turn = self._turn
+        last = turn == self._last_turn
+        following = 0 if last else turn + 1
+        task = self.task
+        i = self._index[agent]
+        if self.defer_selection:
+            r, event, over, won, x, z, g = task.take(task.sim, i, taken, repelled, last)
+        else:
+            sight = np.empty((4, 3), np.int64)
+            r, event, over, won, x, z, g, j, forced_next = self._take_then_select(
+                task.sim, i, taken, repelled, last, following, task.handle, sight
+            )
+        task.known[i] = (x, z, g)
+        rewards = self.rewards
         if self._rewarded is not None:
-            self.rewards[self._rewarded] = 0.0
-        self.rewards[agent] = r
+            rewards[self._rewarded] = 0.0
+        rewards[agent] = r
         self._cumulative_rewards[agent] = r
         self._rewarded = agent
-        self.infos[agent] = {"action": taken, "repelled": forced >= 0, "event": EVENTS[event]}
-        if not last:
-            self._turn += 1
-            self._pending = True
-            return
-        self._turn = 0
+        self.infos[agent] = {"action": taken, "repelled": repelled, "event": EVENTS[event]}
+        self._turn = following
         if over:
             self._end(won)
-        else:
+        elif self.defer_selection:
             self._pending = True
-        if self.render_mode == "human":
+        else:
+            self._selected(j, forced_next, sight)
+        if last and self.render_mode == "human":
             self.render()
 
     def _end(self, won: bool) -> None:
@@ -224,10 +251,14 @@ class ForagingEnv(AECEnv):
         self.agent_selection = self.agents[0]
 
     def observe(self, agent: str) -> np.ndarray:
+        if not self._has_reset:
+            raise UsageError("call reset() before observe()")
         return self.task.observe(self._index[agent])
 
     def robot_state(self, agent: str) -> np.ndarray:
         """The agent's state (x, z, G), whatever it observes: what a Q-table is indexed by."""
+        if not self._has_reset:
+            raise UsageError("call reset() before robot_state()")
         return self.task.state(self._index[agent])
 
     @property

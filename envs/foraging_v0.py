@@ -17,8 +17,6 @@ from __future__ import annotations
 
 from typing import Any
 
-from pettingzoo.utils.wrappers import OrderEnforcingWrapper
-
 from swarm_forage.envs.foraging import METADATA, ForagingEnv
 from swarm_forage.envs.parallel import ForagingParallelEnv
 
@@ -26,9 +24,15 @@ raw_env = ForagingEnv
 metadata = METADATA
 
 
-def env(**kwargs: Any) -> OrderEnforcingWrapper:
-    """The AEC environment, in PettingZoo's order-enforcing wrapper (errors for calls before reset)."""
-    return OrderEnforcingWrapper(ForagingEnv(**kwargs))
+def env(**kwargs: Any) -> ForagingEnv:
+    """The AEC environment: the robots one at a time, in the round's shuffled order.
+
+    Not wrapped in PettingZoo's ``OrderEnforcingWrapper``: the environment refuses calls out of
+    order itself (``step``, ``observe`` or ``render`` before ``reset``, stepping a finished
+    episode) with a clear error, and the wrapper's attribute forwarding would cost more than
+    the step itself. Wrap it yourself if your tools expect the wrapper.
+    """
+    return ForagingEnv(**kwargs)
 
 
 def parallel_env(**kwargs: Any) -> ForagingParallelEnv:

@@ -56,13 +56,18 @@ class ForagingParallelEnv(ParallelEnv):
         self.action_spaces = {a: self.task.action_space() for a in self.possible_agents}
         self.agents: list[str] = []
         n = self.task.robots
+        self._live: set[str] = set()
+        # the round's buffers: read into new Python objects before step returns
         self._actions = np.zeros(n, np.int64)
+        self._rewards = np.zeros(n)
+        self._moves = np.zeros((n, 4), np.int64)
         self._play = steps.direct(
             steps.play_round,
             self.task.sim,
             self._actions,
             np.zeros(n),
             np.zeros((n, 4), np.int64),
+            self.task.sight,
             self.task.handle,
         )
 
@@ -92,6 +97,7 @@ class ForagingParallelEnv(ParallelEnv):
             task.seed(seed)
         task.begin_run()
         self.agents = self.possible_agents[:]
+        self._live = set(self.agents)
         seen = task.observe_all()
         if self.render_mode == "human":
             self.render()
@@ -99,43 +105,38 @@ class ForagingParallelEnv(ParallelEnv):
 
     def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
         """One round: every robot's action applied in the round's shuffled order."""
-        if not self.agents:
+        agents = self.agents
+        if not agents:
             raise UsageError("the episode is over (or not begun): call reset()")
         if not isinstance(actions, dict):
             raise UsageError(f"actions must be a dict of agent -> action, not {actions!r}")
-        if len(actions) != len(self.agents) or actions.keys() != set(self.agents):
-            missing = sorted(set(self.agents) - set(actions))
+        if actions.keys() != self._live:
+            missing = sorted(self._live - set(actions))
             if missing:
                 raise UsageError(f"no action for {missing[0]} (every live agent acts each round)")
-            unknown = sorted(str(a) for a in set(actions) - set(self.agents))
+            unknown = sorted(str(a) for a in set(actions) - self._live)
             raise UsageError(f"{unknown[0]} is not an agent of this episode")
-        for i, agent in enumerate(self.agents):
-            self._actions[i] = action_value(agent, actions[agent])
+        chosen = self._actions
+        for i, agent in enumerate(agents):
+            chosen[i] = action_value(agent, actions[agent])
         task = self.task
-        n = task.robots
-        rewards = np.zeros(n)
-        moves = np.zeros((n, 4), np.int64)
-        over, won = self._play(task.sim, self._actions, rewards, moves, task.handle)
+        rewards, moves = self._rewards, self._moves
+        over, won = self._play(task.sim, chosen, rewards, moves, task.sight, task.handle)
         seen = task.observe_all()
-        agents = self.agents
         infos = {
-            a: {
-                "action": int(moves[i, 0]),
-                "repelled": bool(moves[i, 1]),
-                "event": EVENTS[int(moves[i, 2])],
-                "turn": int(moves[i, 3]),
-            }
-            for i, a in enumerate(agents)
+            a: {"action": m[0], "repelled": m[1] == 1, "event": EVENTS[m[2]], "turn": m[3]}
+            for a, m in zip(agents, moves.tolist(), strict=True)
         }
         if over:
             metrics = task.close_run()
             for info in infos.values():
                 info["metrics"] = dict(metrics)
             self.agents = []
-        observations = {a: seen[i] for i, a in enumerate(agents)}
+            self._live = set()
+        observations = dict(zip(agents, seen, strict=True))
         rewarded = dict(zip(agents, rewards.tolist(), strict=True))
-        terminations = dict.fromkeys(agents, bool(over and won))
-        truncations = dict.fromkeys(agents, bool(over and not won))
+        terminations = dict.fromkeys(agents, over and won)
+        truncations = dict.fromkeys(agents, over and not won)
         if self.render_mode == "human":
             self.render()
         return observations, rewarded, terminations, truncations, infos

@@ -5,8 +5,10 @@ and memory) and plays through the environment's API only: at its turn it reads `
 info's ``repulsion`` and ``sight``), chooses with its policy's compiled ``choose`` unless
 repulsion decides, steps, then learns with the compiled ``learn`` (Q-learning, eq. 15, then the
 policy's bookkeeping) from ``rewards`` and ``infos`` right after ``step``. Those are the phases of
-``model.rules.robot_step``, drawn from the environment's Generator in the model's order, so
-three PolicyAgents on the environment give the model's runs exactly (``tests/test_envs_same_task``).
+``model.rules.robot_step``, drawn from the environment's Generator in the model's order (a
+PolicyAgent switches its environment to ``defer_selection``, so that its learning draws before
+the next robot is selected), so PolicyAgents on the environment give the model's runs exactly
+(``tests/test_envs_same_task.py``).
 
     env = foraging_v0.env()
     env.reset(seed=7)
@@ -29,7 +31,7 @@ from swarm_forage.envs.task import EVENT_CODES
 from swarm_forage.errors import UsageError
 from swarm_forage.model.kernel import engine
 from swarm_forage.model.scenario import SCENARIO_PARAMS, ForagingScenario, layout
-from swarm_forage.model.state import Move, Robot, allocate
+from swarm_forage.model.state import Move, Robot, Sight, allocate
 
 #: Scenario parameters that are the learner's own: the rest belong to the environment.
 LEARNER_PARAMS = ("alpha", "gamma", "global_t")
@@ -66,6 +68,9 @@ class PolicyAgent:
         self.q = own.swarm.q[self.index]
         self.table = own.swarm.table[self.index]
         self.memory = own.swarm.memory[self.index]
+        # its learning draws from np_random after its step: the next robot must be selected
+        # (with its draws) only after that, as in the model
+        raw.defer_selection = True
         self._set = -1  # the environment's set and run this agent last played in
         self._run = -1
         self._start_set()
@@ -106,9 +111,8 @@ class PolicyAgent:
         a = info["repulsion"]
         if a < 0:
             clock = raw.clock
-            a = self.engine.choose(
-                me, info["sight"], clock, self.protocol, self.params, raw.np_random
-            )
+            sight = Sight(*(tuple(column) for column in info["sight"].T.tolist()))
+            a = self.engine.choose(me, sight, clock, self.protocol, self.params, raw.np_random)
         env.step(int(a))
         self.learn(raw, me)
 

@@ -9,6 +9,7 @@ drawing from the same ``Generator``, so that a seed gives the model's trajectory
                 (``repulsion``, with its tie draws) and what the robot senses (``sense``);
 ``take``        its action is applied (``act``); after the round's last robot the clock
                 advances (``tick``) and the run may be over (``run_over``, ``all_home``);
+``take_then_select``  both in one call, when nothing may draw between them;
 ``play_round``  the parallel environment's round: ``select`` then ``take`` for every robot in
                 the shuffled order, each robot's action given beforehand.
 
@@ -120,11 +121,12 @@ begin_run = specialise(_begin_run, "env", reset_world=internal(reset_world))
 
 
 @rule(inline=True)
-def select(sim, k, handle):
-    """The k-th robot of the round is up: ``(i, forced, sight)``.
+def select(sim, k, handle, sight):
+    """The k-th robot of the round is up: returns ``(i, forced)`` and fills ``sight``.
 
     At the round's start (k = 0) the order is shuffled. ``forced`` is repulsion's action for
-    robot ``i`` (-1: the robot's own choice counts); ``sight`` is what it senses.
+    robot ``i`` (-1: the robot's own choice counts). ``sight[a]`` is the state (x, z, G)
+    action a would lead to: what the robot senses (``sense``).
     """
     rng = generator(handle)
     order = sim.swarm.order
@@ -132,16 +134,22 @@ def select(sim, k, handle):
         activation_order(order, rng)
     i = order[k]
     forced = repulsion(sim, i, rng)
-    x, z, g = sim.swarm.pos[i, 0], sim.swarm.pos[i, 1], sim.swarm.carrying[i]
-    return i, forced, sense(cells(sim.world, sim.floor), x, z, g)
+    seen = sense(
+        cells(sim.world, sim.floor), sim.swarm.pos[i, 0], sim.swarm.pos[i, 1], sim.swarm.carrying[i]
+    )
+    for a in range(4):
+        sight[a, 0] = seen.x[a]
+        sight[a, 1] = seen.z[a]
+        sight[a, 2] = seen.g[a]
+    return i, forced
 
 
 @rule(inline=True)
 def take(sim, i, a, forced, last):
-    """Robot ``i`` takes action ``a``: ``(reward, event, over, won)``.
+    """Robot ``i`` takes action ``a``: ``(reward, event, over, won, x, z, G)``.
 
     ``last``: the round's last robot; then the clock advances and ``over`` says whether the
-    run is over, ``won`` whether every puck is home.
+    run is over, ``won`` whether every puck is home. (x, z, G) is the robot's state after.
     """
     move = act(sim, i, a, forced)
     over = False
@@ -150,23 +158,39 @@ def take(sim, i, a, forced, last):
         tick(sim.floor.clock, sim.protocol)
         over = run_over(sim.floor.tally, sim.floor.clock, sim.world.n_pucks, sim.protocol)
         won = all_home(sim.floor.tally, sim.world.n_pucks)
-    return move.r, move.event, over, won
+    return move.r, move.event, over, won, move.nx, move.nz, move.ng
 
 
 @rule
-def play_round(sim, actions, rewards, moves, handle):
+def take_then_select(sim, i, a, forced, last, k, handle, sight):
+    """``take``, then (unless the run is over) ``select`` the k-th robot: one call for both.
+
+    Returns ``take``'s tuple, then the next robot and repulsion's verdict (-1, -1 when the run
+    is over).
+    """
+    r, event, over, won, x, z, g = take(sim, i, a, forced, last)
+    j = -1
+    forced_next = -1
+    if not over:
+        j, forced_next = select(sim, k, handle, sight)
+    return r, event, over, won, x, z, g, j, forced_next
+
+
+@rule
+def play_round(sim, actions, rewards, moves, sight, handle):
     """A round with every robot's action given: each in the shuffled order, as in the AEC env.
 
     ``actions[i]`` is robot i's; repulsion may override it. Writes ``rewards[i]`` and
-    ``moves[i]`` = (action taken, repelled, event, turn in the round). Returns ``(over, won)``.
+    ``moves[i]`` = (action taken, repelled, event, turn in the round); ``sight`` is scratch.
+    Returns ``(over, won)``.
     """
     n = sim.swarm.order.shape[0]
     over = False
     won = False
     for k in range(n):
-        i, forced, _ = select(sim, k, handle)
+        i, forced = select(sim, k, handle, sight)
         a = forced if forced >= 0 else actions[i]
-        r, event, over, won = take(sim, i, a, forced >= 0, k == n - 1)
+        r, event, over, won, _, _, _ = take(sim, i, a, forced >= 0, k == n - 1)
         rewards[i] = r
         moves[i, 0] = a
         moves[i, 1] = forced >= 0
@@ -224,4 +248,3 @@ def states(sim, out):
         out[i, 0] = sim.swarm.pos[i, 0]
         out[i, 1] = sim.swarm.pos[i, 1]
         out[i, 2] = sim.swarm.carrying[i]
-

@@ -105,10 +105,12 @@ class Task:
         self.handle = (0, 0, 0, 0, 0)
         self.sets = 0  # seeded resets so far: a new set each
         # compiled for this state's types once; called without numba's dispatch
+        self.sight = np.zeros((4, 3), np.int64)  # the parallel round's scratch
+        self.known: list[tuple[int, int, int]] = []  # every robot's (x, z, G), kept by take
         sim, handle = self.sim, self.handle
         self._begin = steps.direct(steps.begin_run, sim, handle)
-        self._select = steps.direct(steps.select, sim, 0, handle)
-        self._take = steps.direct(steps.take, sim, 0, 0, False, False)
+        self._select = steps.direct(steps.select, sim, 0, handle, self.sight)
+        self.take = steps.direct(steps.take, sim, 0, 0, False, False)  # (sim, i, a, forced, last)
         self._states = steps.direct(steps.states, sim, np.zeros((self.robots, 3), np.int64))
         views = np.zeros((self.robots, len(steps.VIEW_CHANNELS), view, view), np.float32)
         self._view = steps.direct(steps.local_view, sim, 0, views[0])
@@ -155,6 +157,12 @@ class Task:
         if self.sim.floor.clock[STARTED]:
             self.close_run()
         self._begin(self.sim, self.handle)
+        self.refresh()
+
+    def refresh(self) -> None:
+        """Read every robot's state afresh (after a run begins, or a parallel round)."""
+        swarm = self.sim.swarm
+        self.known = list(zip(*swarm.pos.T.tolist(), swarm.carrying.tolist(), strict=True))
 
     def close_run(self) -> dict[str, float | int]:
         """The run's metrics (``model.metrics``, as ``ForagingModel.runs_frame`` has them)."""
@@ -179,20 +187,17 @@ class Task:
 
     # --- turns ------------------------------------------------------------------------------
 
-    def select(self, k: int) -> tuple[int, int, Any]:
+    def select(self, k: int) -> tuple[int, int, np.ndarray]:
         """The k-th robot of the round: ``(i, forced, sight)`` (``steps.select``)."""
-        return self._select(self.sim, k, self.handle)
-
-    def take(self, i: int, a: int, forced: bool, last: bool) -> tuple[float, int, bool, bool]:
-        """Robot i takes action a: ``(reward, event, over, won)`` (``steps.take``)."""
-        return self._take(self.sim, i, a, forced, last)
+        sight = np.empty((4, 3), np.int64)
+        i, forced = self._select(self.sim, k, self.handle, sight)
+        return i, forced, sight
 
     # --- observing --------------------------------------------------------------------------
 
     def state(self, i: int) -> np.ndarray:
         """Robot i's state (x, z, G): the paper's, and the default observation."""
-        swarm = self.sim.swarm
-        return np.array((swarm.pos[i, 0], swarm.pos[i, 1], swarm.carrying[i]), dtype=np.int64)
+        return np.array(self.known[i], dtype=np.int64)
 
     def observe(self, i: int) -> np.ndarray:
         """Robot i's observation, a new array each call."""
@@ -208,7 +213,9 @@ class Task:
             out = np.empty((self.robots, 3), np.int64)
             self._states(self.sim, out)
         else:
-            out = np.empty((self.robots, len(steps.VIEW_CHANNELS), self.view, self.view), np.float32)
+            out = np.empty(
+                (self.robots, len(steps.VIEW_CHANNELS), self.view, self.view), np.float32
+            )
             self._views(self.sim, out)
         return out
 
