@@ -9,17 +9,15 @@ trajectory.
 """
 
 try:
-    import gymnasium  # noqa: F401
+    import gymnasium
     import pettingzoo  # noqa: F401
 except ModuleNotFoundError as err:  # pragma: no cover - depends on the installed extras
     raise ModuleNotFoundError(
         f"swarm_forage.envs needs {err.name}: pip install 'swarm-forage[rl]'"
     ) from err
 
-from gymnasium.envs.registration import register, registry  # noqa: E402
-
-if "swarm_forage/SingleRobot-v0" not in registry:
-    register(
+if "swarm_forage/SingleRobot-v0" not in gymnasium.registry:
+    gymnasium.register(
         id="swarm_forage/SingleRobot-v0",
         entry_point="swarm_forage.envs.single:SingleRobotEnv",
     )

@@ -14,7 +14,7 @@ Also registered as ``gymnasium.make("swarm_forage/SingleRobot-v0", others=...)``
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium
 import numpy as np
@@ -33,7 +33,10 @@ class SingleRobotEnv(gymnasium.Env):
     others' policy parameters too, e.g. ``epsilon=0.1`` for ``others="epsilon-greedy"``).
     """
 
-    metadata = {"render_modes": METADATA["render_modes"], "render_fps": METADATA["render_fps"]}
+    metadata: ClassVar[dict[str, Any]] = {
+        "render_modes": METADATA["render_modes"],
+        "render_fps": METADATA["render_fps"],
+    }
 
     def __init__(
         self,
