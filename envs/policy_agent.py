@@ -25,11 +25,14 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+import pandas as pd
 
 from swarm_forage.agents.policies import get_policy
+from swarm_forage.envs.foraging import ForagingEnv
 from swarm_forage.envs.task import EVENT_CODES
 from swarm_forage.errors import UsageError
-from swarm_forage.model.kernel import engine
+from swarm_forage.model.kernel import engine, runs_frame
+from swarm_forage.model.metrics import METRICS
 from swarm_forage.model.scenario import SCENARIO_PARAMS, ForagingScenario, layout
 from swarm_forage.model.state import Move, Robot, Sight, allocate
 
@@ -133,3 +136,23 @@ class PolicyAgent:
             ng,
         )
         self.engine.learn(me, move, self.physics, self.params, raw.np_random)
+
+
+def play_set(policy: str, seed: int, **params: Any) -> tuple[pd.DataFrame, dict[str, PolicyAgent]]:
+    """One set of the model's protocol, played by ``PolicyAgent``s on the AEC environment.
+
+    ``runs`` episodes (a scenario parameter, like the others in ``params``), the first after
+    ``reset(seed=seed)``. Returns the per-run metrics, as ``ForagingModel.runs_frame`` has them,
+    and the agents (their ``q``, ``table`` and ``memory``).
+    """
+    env = ForagingEnv(policy=policy, **params)
+    agents = {agent: PolicyAgent(policy, env, agent) for agent in env.possible_agents}
+    rows = []
+    for run in range(env.scenario.runs):
+        env.reset(seed=seed if run == 0 else None)
+        for agent in env.agent_iter():
+            info = env.infos[agent]
+            if "metrics" in info and len(rows) == run:
+                rows.append([info["metrics"][m.name] for m in METRICS])
+            agents[agent].play(env)
+    return runs_frame(np.array(rows, dtype=np.float64).reshape(-1, len(METRICS)), 1), agents

@@ -12,7 +12,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 TOOL = [sys.executable, str(ROOT / "tools" / "lint_imports.py")]
-FOLDERS = ("swarm_forage", "model", "agents", "experiments", "visualization", "data")
+FOLDERS = ("swarm_forage", "model", "agents", "experiments", "visualization", "envs", "data")
 
 
 def lint(root: Path) -> subprocess.CompletedProcess:

@@ -1,0 +1,286 @@
+"""The environments pass PettingZoo's and Gymnasium's own suites, are deterministic under a seed,
+refuse bad input with one clear sentence, and always observe inside their spaces."""
+
+from __future__ import annotations
+
+import functools
+import warnings
+
+import gymnasium
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env, data_equivalence
+from pettingzoo.test import (
+    api_test,
+    max_cycles_test,
+    parallel_api_test,
+    parallel_seed_test,
+    render_test,
+    seed_test,
+)
+
+from swarm_forage.envs import foraging_v0
+from swarm_forage.envs.policy_agent import PolicyAgent
+from swarm_forage.envs.single import SingleRobotEnv
+from swarm_forage.errors import UsageError
+from swarm_forage.visualization.render import Renderer
+
+MODES = [
+    {"observation": "state"},
+    {"observation": "local", "view": 5},
+    {"observation": "state", "defer_selection": True},
+]
+
+
+@pytest.mark.parametrize("options", MODES, ids=["state", "local", "deferred"])
+def test_pettingzoo_api_test(options):
+    env = foraging_v0.env(**options, steps_per_run=900)
+    api_test(env, num_cycles=1000)
+
+
+@pytest.mark.parametrize("observation", ["state", "local"])
+def test_pettingzoo_parallel_api_test(observation):
+    parallel_api_test(foraging_v0.parallel_env(observation=observation), num_cycles=1000)
+
+
+def test_pettingzoo_render_test():
+    render_test(foraging_v0.env)
+
+
+def test_pettingzoo_max_cycles_test():
+    max_cycles_test(foraging_v0)
+
+
+def test_pettingzoo_seed_tests():
+    seed_test(functools.partial(foraging_v0.env, puck_placement="random"), num_cycles=300)
+    parallel_seed_test(functools.partial(foraging_v0.parallel_env, puck_placement="random"))
+
+
+def aec_trace(seed: int, steps: int, **params) -> list:
+    """Every agent-step's (agent, observation, reward, termination, truncation, info)."""
+    env = foraging_v0.env(puck_placement="random", steps_per_run=300, **params)
+    env.reset(seed=seed)
+    actions = np.random.default_rng(seed).integers(0, 4, steps).tolist()
+    trace = []
+    while len(trace) < steps:
+        for agent in env.agent_iter():
+            observation, reward, terminated, truncated, info = env.last()
+            trace.append((agent, observation, reward, terminated, truncated, info))
+            env.step(None if terminated or truncated else actions[len(trace) - 1])
+            if len(trace) == steps:
+                break
+        else:
+            env.reset()
+    return trace
+
+
+def parallel_trace(seed: int, rounds: int, **params) -> list:
+    env = foraging_v0.parallel_env(puck_placement="random", steps_per_run=300, **params)
+    trace = [env.reset(seed=seed)]
+    actions = np.random.default_rng(seed).integers(0, 4, (rounds, env.max_num_agents))
+    for k in range(rounds):
+        trace.append(env.step(dict(zip(env.agents, actions[k].tolist(), strict=True))))
+        if not env.agents:
+            trace.append(env.reset())
+    return trace
+
+
+def test_a_seed_fixes_a_thousand_steps_of_observations_rewards_and_infos():
+    """PettingZoo 1.27's parallel_seed_test stops after one step; this goes on, across resets."""
+    first, again, other = aec_trace(4, 1000), aec_trace(4, 1000), aec_trace(5, 1000)
+    assert sum(step[3] or step[4] for step in first) >= 3  # episodes ended and restarted
+    assert data_equivalence(first, again)
+    assert not data_equivalence(first, other)
+    local = aec_trace(4, 1000, observation="local")
+    assert data_equivalence(local, aec_trace(4, 1000, observation="local"))
+    assert data_equivalence(parallel_trace(4, 1000), parallel_trace(4, 1000))
+    assert not data_equivalence(parallel_trace(4, 1000), parallel_trace(6, 1000))
+
+
+def test_deferred_selection_changes_nothing_for_agents_that_do_not_draw():
+    assert data_equivalence(aec_trace(8, 2000), aec_trace(8, 2000, defer_selection=True))
+
+
+def test_gymnasium_check_env_on_the_single_robot_env():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # Gymnasium's checker warns where it is unhappy
+        check_env(gymnasium.make("swarm_forage/SingleRobot-v0", others="greedy").unwrapped)
+        local = {"others": "adaptive-pursuit", "observation": "local"}
+        check_env(gymnasium.make("swarm_forage/SingleRobot-v0", **local).unwrapped)
+
+
+def test_the_single_robot_envs_others_learn_and_are_fresh_after_a_seed():
+    env = SingleRobotEnv(others="epsilon-greedy", epsilon=0.3, steps_per_run=400)
+
+    def episode(seed: int | None) -> list[float]:
+        env.reset(seed=seed)
+        rewards, done = [], False
+        while not done:
+            _, reward, terminated, truncated, info = env.step(len(rewards) % 4)
+            rewards.append(reward)
+            done = terminated or truncated
+        assert truncated and "metrics" in info and isinstance(reward, float)
+        return rewards
+
+    first = episode(1)
+    others = env.others.values()
+    assert {agent.params.epsilon for agent in others} == {0.3}
+    assert all(np.abs(agent.q).sum() > 0 for agent in others)  # they learned
+    with pytest.raises(UsageError, match="call reset"):
+        env.step(0)
+    assert episode(None) != first  # the next run: they go on from what they learned
+    assert episode(1) == first  # a new set: they start afresh, and the seed fixes everything
+
+
+@pytest.mark.parametrize("observation", ["state", "local"])
+def test_observations_lie_in_their_spaces_over_a_long_random_rollout(observation):
+    env = foraging_v0.env(observation=observation, steps_per_run=500, puck_placement="random")
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    seen, steps, episodes = set(), 0, 0
+    while steps < 20_000:
+        for agent in env.agent_iter():
+            observation_, _, terminated, truncated, _ = env.last()
+            assert observation_ in env.observation_space(agent), observation_
+            seen.add(observation_.tobytes())
+            env.step(None if terminated or truncated else int(rng.integers(4)))
+            steps += 1
+        env.reset()
+        episodes += 1
+    assert len(seen) > 100 and episodes > 10  # it went places, over many episodes
+    parallel = foraging_v0.parallel_env(observation=observation, steps_per_run=500)
+    observations, _ = parallel.reset(seed=0)
+    for _ in range(3000):
+        if not parallel.agents:
+            observations, _ = parallel.reset()
+        for agent, value in observations.items():
+            assert value in parallel.observation_space(agent)
+        actions = {a: int(rng.integers(4)) for a in parallel.agents}
+        observations, *_ = parallel.step(actions)
+
+
+def test_the_local_view_shows_walls_pucks_robots_and_home_around_the_robot(tmp_path):
+    arena = tmp_path / "tiny.txt"
+    arena.write_text("#####\n#P..#\n#RS.#\n#H..#\n#####\n")
+    env = foraging_v0.env(map=str(arena), robots=2, pucks=1, observation="local", view=3)
+    env.reset(seed=0)
+    view = env.observe("robot_0")  # robot_0 at the R cell (x=1, z=2), robot_1 east of it
+    walls, pucks, robots, home, carrying = view
+    assert view.shape == (5, 3, 3) and view.dtype == np.float32
+    assert walls[:, 0].tolist() == [1, 1, 1] and walls[:, 1:].sum() == 0  # the west wall
+    assert pucks.tolist() == [[0, 1, 0], [0, 0, 0], [0, 0, 0]]  # north of it
+    assert robots.tolist() == [[0, 0, 0], [0, 0, 1], [0, 0, 0]]  # the other, east
+    assert home.tolist() == [[0, 0, 0], [0, 1, 0], [0, 1, 0]]  # its own cell and south
+    assert carrying.sum() == 0
+    assert env.render() is None  # no render_mode given
+    text = foraging_v0.env(map=str(arena), robots=2, pucks=1, render_mode="ansi")
+    text.reset(seed=0)
+    assert text.render().splitlines()[:5] == ["#####", "#P..#", "#01.#", "#H..#", "#####"]
+
+
+def test_rgb_array_is_the_projects_renderer():
+    env = foraging_v0.env(render_mode="rgb_array")
+    env.reset(seed=0)
+    for _ in range(9):
+        env.step(0)
+    frame = env.render()
+    assert frame.dtype == np.uint8 and frame.shape == (20 * 16, 20 * 16, 3)
+    assert np.array_equal(frame, Renderer.for_sim(env.task.sim).draw(env.task.sim))
+
+
+def test_rewards_infos_and_the_end_of_an_episode():
+    env = foraging_v0.env(max_cycles=5)
+    env.reset(seed=0)
+    assert all(env.infos[a] == {} for a in env.agents if a != env.agent_selection)
+    info = env.infos[env.agent_selection]
+    assert set(info) == {"repulsion", "sight"} and info["sight"].shape == (4, 3)
+    agent = env.agent_selection
+    env.step(1)
+    assert set(env.infos[agent]) == {"action", "repelled", "event"}
+    assert env.infos[agent]["action"] == (info["repulsion"] if info["repulsion"] >= 0 else 1)
+    assert list(env.rewards.values()).count(0.0) >= 2  # only the robot that moved is rewarded
+    for agent in env.agent_iter():
+        _, _, terminated, truncated, info = env.last()
+        env.step(None if terminated or truncated else 0)
+    assert info["metrics"]["steps"] == 5 and truncated and not terminated
+    assert env.agents == []
+
+
+def test_bad_actions_and_calls_out_of_order_get_one_clear_sentence():
+    env = foraging_v0.env(max_cycles=2)
+    with pytest.raises(UsageError, match=r"call reset\(\) before step\(\)"):
+        env.step(0)
+    with pytest.raises(UsageError, match="before observe"):
+        env.observe("robot_0")
+    env.reset(seed=0)
+    agent = env.agent_selection
+    for bad, says in [
+        (4, r"must be 0-3 \(NORTH, SOUTH, EAST, WEST\), not 4$"),
+        (-1, "must be 0-3 .*, not -1$"),
+        (1.5, r"must be an integer .*, not 1.5 \(float\)$"),
+        ("NORTH", r"must be an integer .*, not 'NORTH' \(str\)$"),
+        (None, r"must be an integer .*, not None \(NoneType\)$"),
+        (True, "must be an integer .*, not True"),
+        (np.array([0, 1]), "must be an integer"),
+    ]:
+        with pytest.raises(UsageError, match=f"^{agent}'s action {says}"):
+            env.step(bad)
+    env.step(np.int32(2))  # numpy integers and 0-d arrays are fine
+    env.step(np.array(3))
+    for agent in env.agent_iter():
+        _, _, terminated, truncated, _ = env.last()
+        if terminated or truncated:
+            with pytest.raises(UsageError, match="episode is over: step it with None"):
+                env.step(0)
+            env.step(None)
+        else:
+            env.step(0)
+    with pytest.raises(UsageError, match="the episode is over: call reset"):
+        env.step(0)
+    parallel = foraging_v0.parallel_env()
+    with pytest.raises(UsageError, match="call reset"):
+        parallel.step({})
+    parallel.reset(seed=0)
+    with pytest.raises(UsageError, match="no action for robot_2"):
+        parallel.step({"robot_0": 0, "robot_1": 0})
+    with pytest.raises(UsageError, match="robot_9 is not an agent"):
+        parallel.step({"robot_0": 0, "robot_1": 0, "robot_2": 0, "robot_9": 0})
+    with pytest.raises(UsageError, match="robot_1's action must be 0-3"):
+        parallel.step({"robot_0": 0, "robot_1": 7, "robot_2": 0})
+
+
+@pytest.mark.parametrize(
+    ("params", "says"),
+    [
+        ({"robots": 0}, "robots"),
+        ({"wander": 1}, "unknown parameter 'wander'"),
+        ({"map": "nowhere"}, "map 'nowhere' not found"),
+        ({"observation": "pixels"}, "observation must be one of state, local"),
+        ({"observation": "local", "view": 4}, "view = 4 must be odd"),
+        ({"repulsion": False, "repulsion_mm": 200}, "not both"),
+        ({"max_cycles": 10, "steps_per_run": 10}, "not both"),
+        ({"max_cycles": 0}, "max_cycles = 0"),
+        ({"render_mode": "window"}, "render_mode must be one of"),
+        ({"rng": 3}, r"reset\(seed=...\)"),
+    ],
+)
+def test_parameters_go_through_the_models_names_and_checks(params, says):
+    with pytest.raises(UsageError, match=says):
+        foraging_v0.env(**params)
+
+
+def test_policy_agents_refuse_what_is_not_theirs():
+    env = foraging_v0.env()
+    with pytest.raises(UsageError, match="robots is the environment's parameter"):
+        PolicyAgent("greedy", env, "robot_0", robots=4)
+    with pytest.raises(UsageError, match="unknown policy"):
+        PolicyAgent("cunning", env, "robot_0")
+    with pytest.raises(UsageError, match="'robot_7' is not an agent"):
+        PolicyAgent("greedy", env, "robot_7")
+    with pytest.raises(UsageError, match="epsilon"):
+        PolicyAgent("epsilon-greedy", env, "robot_0", epsilon=2.0)
+    env.reset(seed=0)
+    agent = PolicyAgent("greedy", env, "robot_0")
+    if env.agent_selection != "robot_0":
+        with pytest.raises(UsageError, match="turn, not robot_0's"):
+            agent.play(env)
