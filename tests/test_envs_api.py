@@ -199,7 +199,7 @@ def test_rewards_infos_and_the_end_of_an_episode():
     assert set(env.infos[agent]) == {"action", "repelled", "event"}
     assert env.infos[agent]["action"] == (info["repulsion"] if info["repulsion"] >= 0 else 1)
     assert list(env.rewards.values()).count(0.0) >= 2  # only the robot that moved is rewarded
-    for agent in env.agent_iter():
+    for _agent in env.agent_iter():
         _, _, terminated, truncated, info = env.last()
         env.step(None if terminated or truncated else 0)
     assert info["metrics"]["steps"] == 5 and truncated and not terminated
@@ -227,7 +227,7 @@ def test_bad_actions_and_calls_out_of_order_get_one_clear_sentence():
             env.step(bad)
     env.step(np.int32(2))  # numpy integers and 0-d arrays are fine
     env.step(np.array(3))
-    for agent in env.agent_iter():
+    for _agent in env.agent_iter():
         _, _, terminated, truncated, _ = env.last()
         if terminated or truncated:
             with pytest.raises(UsageError, match="episode is over: step it with None"):
