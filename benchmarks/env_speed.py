@@ -10,11 +10,12 @@ comparable world: a 20 x 20 grid, 3 agents, 10 food items, 30,000 steps an episo
 sight (its observation lists every agent and food item) and with sight 2. Actions are drawn
 beforehand (``numpy.random.default_rng(0)``) so that sampling costs neither side anything;
 episodes that end are reset inside the timing. An agent-step is one agent's action: an AEC
-``step``, or a third of a parallel or lbforaging step with 3 agents.
+``step``, or a third of a parallel or lbforaging step with 3 agents. Time is this process's CPU
+time (``time.process_time``), so that other work on a shared machine does not count.
 
-Then the AEC step's cost, split: the two compiled calls (selecting the next robot: shuffle,
-repulsion, sensing; and the move) against the whole step (PettingZoo's loop, the observation,
-the info dicts). A benchmark, not a test.
+Then the AEC step's cost, split: its one compiled call (the move, then selecting the next
+robot: shuffle, repulsion, sensing) against the whole step (PettingZoo's loop, the
+observation, the info dicts). A benchmark, not a test.
 """
 
 from __future__ import annotations
@@ -39,14 +40,14 @@ def aec(observation: str) -> Callable[[float], float]:
 
     def run(seconds: float) -> float:
         n = 0
-        start = time.perf_counter()
+        start = time.process_time()
         while True:
             for _agent in env.agent_iter():
                 _, _, terminated, truncated, _ = env.last()
                 env.step(None if terminated or truncated else ACTIONS[n & MASK])
                 n += 1
-                if n & 1023 == 0 and time.perf_counter() - start > seconds:
-                    return n / (time.perf_counter() - start)
+                if n & 1023 == 0 and time.process_time() - start > seconds:
+                    return n / (time.process_time() - start)
             env.reset()
 
     return run
@@ -59,14 +60,14 @@ def parallel(observation: str) -> Callable[[float], float]:
 
     def run(seconds: float) -> float:
         n = 0
-        start = time.perf_counter()
+        start = time.process_time()
         while True:
             env.step({a: ACTIONS[(n + k) & MASK] for k, a in enumerate(agents)})
             n += ROBOTS
             if not env.agents:
                 env.reset()
-            if n % 999 == 0 and time.perf_counter() - start > seconds:
-                return n / (time.perf_counter() - start)
+            if n % 999 == 0 and time.process_time() - start > seconds:
+                return n / (time.process_time() - start)
 
     return run
 
@@ -95,36 +96,44 @@ def lbforaging(sight: int) -> Callable[[float], float] | None:
 
     def run(seconds: float) -> float:
         n = 0
-        start = time.perf_counter()
+        start = time.process_time()
         while True:
             _, _, terminated, truncated, _ = env.step(joint[(n // ROBOTS) & MASK])
             n += ROBOTS
             if terminated or truncated:
                 env.reset()
-            if n % 999 == 0 and time.perf_counter() - start > seconds:
-                return n / (time.perf_counter() - start)
+            if n % 999 == 0 and time.process_time() - start > seconds:
+                return n / (time.process_time() - start)
 
     return run
 
 
 def split_aec_step(seconds: float) -> tuple[float, float]:
-    """Microseconds per AEC step: the whole step, and its two compiled calls alone."""
+    """Microseconds per AEC step: the whole step, and its one compiled call alone.
+
+    The compiled call (``steps.take_then_select``) moves the robot and selects the next one;
+    the rest of the step is Python.
+    """
+    whole = 1e6 / aec("state")(seconds)
     env = foraging_v0.env(robots=ROBOTS, pucks=FOOD)
     env.reset(seed=1)
-    whole = 1e6 / aec("state")(seconds)
-    task = env.task
+    task, call = env.task, env._take_then_select  # the step's compiled part, called bare
     sight = np.empty((4, 3), np.int64)
-    calls = 0
-    start = time.perf_counter()
-    while time.perf_counter() - start < seconds:
+    calls, i = 0, 0
+    start = time.process_time()
+    while time.process_time() - start < seconds:
         for _ in range(1000):
             k = calls % ROBOTS
-            i, _ = task._select(task.sim, k, task.handle, sight)
-            _, _, over, _, _, _, _ = task.take(task.sim, i, ACTIONS[calls & MASK], False, k == 2)
+            last = k == ROBOTS - 1
+            following = 0 if last else k + 1
+            *_, over, _, _, _, _, i, _ = call(
+                task.sim, i, ACTIONS[calls & MASK], False, last, following, task.handle, sight
+            )
             calls += 1
             if over:
                 task.begin_run()
-    compiled = (time.perf_counter() - start) / calls * 1e6
+                i, _, _ = task.select(0)
+    compiled = (time.process_time() - start) / calls * 1e6
     return whole, compiled
 
 
@@ -157,7 +166,7 @@ def main() -> None:
         print(f"| {name} | {rate / 1e3:.1f} k | {ratio} |")
     whole, compiled = split_aec_step(args.seconds)
     print(
-        f"\nAEC step: {whole:.2f} us, of which the two compiled calls {compiled:.2f} us "
+        f"\nAEC step: {whole:.2f} us, of which the compiled move-and-select {compiled:.2f} us "
         f"({compiled / whole:.0%}); the rest is Python: PettingZoo's loop, observation, infos"
     )
 

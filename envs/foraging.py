@@ -116,6 +116,8 @@ class ForagingEnv(AECEnv):
         self._last_turn = self.task.robots - 1
         self._rewarded: str | None = None
         self._has_reset = False
+        self._over = False
+        self._observe = self.task.state if observation == "state" else self.task.local
         self.defer_selection = bool(defer_selection)
         task = self.task
         self._take_then_select = steps.direct(
@@ -189,6 +191,7 @@ class ForagingEnv(AECEnv):
         self._rewarded = None
         self._pending = True
         self._has_reset = True
+        self._over = False
         if self.render_mode == "human":
             self.render()
 
@@ -199,7 +202,7 @@ class ForagingEnv(AECEnv):
                 raise UsageError("call reset() before step()")
             raise UsageError("the episode is over: call reset() to start the next one")
         agent = self.agent_selection
-        if self.terminations[agent] or self.truncations[agent]:
+        if self._over:  # every agent's episode ends at once, at the end of a round
             if action is not None:
                 raise UsageError(
                     f"{agent}'s episode is over: step it with None (PettingZoo's last step), "
@@ -207,7 +210,7 @@ class ForagingEnv(AECEnv):
                 )
             self._was_dead_step(None)
             return
-        a = action_value(agent, action)
+        a = action if type(action) is int and 0 <= action < 4 else action_value(agent, action)
         forced = self._forced
         repelled = forced >= 0
         taken = forced if repelled else a
@@ -243,6 +246,7 @@ class ForagingEnv(AECEnv):
 
     def _end(self, won: bool) -> None:
         """The run is over: every agent terminates (all pucks home) or is truncated."""
+        self._over = True
         metrics = self.task.close_run()
         for agent in self.agents:
             self.terminations[agent] = won
@@ -253,7 +257,7 @@ class ForagingEnv(AECEnv):
     def observe(self, agent: str) -> np.ndarray:
         if not self._has_reset:
             raise UsageError("call reset() before observe()")
-        return self.task.observe(self._index[agent])
+        return self._observe(self._index[agent])
 
     def robot_state(self, agent: str) -> np.ndarray:
         """The agent's state (x, z, G), whatever it observes: what a Q-table is indexed by."""

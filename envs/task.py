@@ -199,13 +199,15 @@ class Task:
         """Robot i's state (x, z, G): the paper's, and the default observation."""
         return np.array(self.known[i], dtype=np.int64)
 
-    def observe(self, i: int) -> np.ndarray:
-        """Robot i's observation, a new array each call."""
-        if self.observation == "state":
-            return self.state(i)
+    def local(self, i: int) -> np.ndarray:
+        """Robot i's egocentric view (``steps.local_view``), a new array each call."""
         out = np.empty((len(steps.VIEW_CHANNELS), self.view, self.view), np.float32)
         self._view(self.sim, i, out)
         return out
+
+    def observe(self, i: int) -> np.ndarray:
+        """Robot i's observation, a new array each call."""
+        return self.state(i) if self.observation == "state" else self.local(i)
 
     def observe_all(self) -> np.ndarray:
         """Every robot's observation, ``[i]`` for robot i, in one new array."""
