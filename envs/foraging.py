@@ -162,6 +162,9 @@ class ForagingEnv(AECEnv):
         self._pending = False
 
     def _select(self) -> None:
+        if self._over:
+            self._close()
+            return
         i, forced, sight = self.task.select(self._turn)
         self._selected(i, forced, sight)
 
@@ -245,14 +248,25 @@ class ForagingEnv(AECEnv):
             self.render()
 
     def _end(self, won: bool) -> None:
-        """The run is over: every agent terminates (all pucks home) or is truncated."""
+        """The run is over: every agent terminates (all pucks home) or is truncated.
+
+        The run is closed (its metrics measured, into every agent's info) where the next robot
+        would have been selected: after a learner's last learning, with ``defer_selection``.
+        """
         self._over = True
-        metrics = self.task.close_run()
         for agent in self.agents:
             self.terminations[agent] = won
             self.truncations[agent] = not won
+        if self.defer_selection:
+            self._pending = True
+        else:
+            self._close()
+
+    def _close(self) -> None:
+        metrics = self.task.close_run()
+        for agent in self.agents:
             self.infos[agent] = {**self.infos[agent], "metrics": dict(metrics)}
-        self.agent_selection = self.agents[0]
+        self.agent_selection = self.agents[0]  # then PettingZoo's last steps, robot by robot
 
     def observe(self, agent: str) -> np.ndarray:
         if not self._has_reset:
@@ -264,6 +278,14 @@ class ForagingEnv(AECEnv):
         if not self._has_reset:
             raise UsageError("call reset() before robot_state()")
         return self.task.state(self._index[agent])
+
+    def gauge(self, agent: str) -> np.ndarray:
+        """Where the agent's learner may report a number at each decision: ``[sum, count]``.
+
+        Add the number to ``[0]`` and 1 to ``[1]``; the run's mean over all robots is the
+        ``policy_gauge`` metric (FIFO-list reports its list size), zeroed at each run's start.
+        """
+        return self.task.sim.swarm.gauge[self._index[agent]]
 
     @property
     def clock(self) -> np.ndarray:

@@ -71,6 +71,7 @@ class PolicyAgent:
         self.q = own.swarm.q[self.index]
         self.table = own.swarm.table[self.index]
         self.memory = own.swarm.memory[self.index]
+        self._scratch = own.swarm.gauge[self.index]  # a gauge for start_set and start_run
         # its learning draws from np_random after its step: the next robot must be selected
         # (with its draws) only after that, as in the model
         raw.defer_selection = True
@@ -78,16 +79,16 @@ class PolicyAgent:
         self._run = -1
         self._start_set()
 
-    def _me(self, state: np.ndarray) -> Robot:
+    def _me(self, state: np.ndarray, gauge: np.ndarray) -> Robot:
         x, z, g = (int(v) for v in state)
-        return Robot(self.index, x, z, g, self.q, self.table, self.memory)
+        return Robot(self.index, x, z, g, self.q, self.table, self.memory, gauge)
 
     def _start_set(self) -> None:
         """Fresh tables (Q zero, or the policy's ``start_set``), as a new model starts."""
         self.q[:] = 0.0
         self.table[:] = 0.0
         self.memory[:] = 0
-        self.policy.start_set(self._me(np.zeros(3, np.int64)), self.params)
+        self.policy.start_set(self._me(np.zeros(3, np.int64), self._scratch), self.params)
 
     def _follow(self, raw: Any) -> None:
         """A new set or run of the environment: start the set, or the run, as the model does."""
@@ -98,7 +99,7 @@ class PolicyAgent:
             self._run = -1
         if raw.run != self._run:
             self._run = raw.run
-            self.policy.start_run(self._me(np.zeros(3, np.int64)), self.params)
+            self.policy.start_run(self._me(np.zeros(3, np.int64), self._scratch), self.params)
 
     def play(self, env: Any) -> None:
         """Its turn: choose (unless repulsion decides), step, learn. Call when it is selected."""
@@ -110,7 +111,8 @@ class PolicyAgent:
             env.step(None)
             return
         self._follow(raw)
-        me = self._me(raw.robot_state(self.agent))
+        # it reports into the environment's gauge, as a model robot into the model's
+        me = self._me(raw.robot_state(self.agent), raw.gauge(self.agent))
         a = info["repulsion"]
         if a < 0:
             clock = raw.clock

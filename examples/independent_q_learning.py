@@ -83,7 +83,7 @@ if __name__ == "__main__":
         print(
             f"episode {episode + 1:3d}  epsilon {epsilon:.3f}  steps {run['steps']:5d}  "
             f"pucks {run['pucks_home']:2d}  collisions {run['collisions']:4d}  "
-            f"exploration {run['exploration']:.1%}"
+            f"states explored {run['explored_states']:.1%}"
         )
 
     episodes = np.arange(1, len(curve) + 1)

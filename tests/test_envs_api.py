@@ -9,7 +9,7 @@ import warnings
 import gymnasium
 import numpy as np
 import pytest
-from gymnasium.utils.env_checker import check_env, data_equivalence
+from gymnasium.utils.env_checker import check_env
 from pettingzoo.test import (
     api_test,
     max_cycles_test,
@@ -56,6 +56,15 @@ def test_pettingzoo_seed_tests():
     parallel_seed_test(functools.partial(foraging_v0.parallel_env, puck_placement="random"))
 
 
+def same(a, b) -> bool:
+    """Equal, arrays and NaN too (a run's ``policy_gauge`` is NaN when no learner reports)."""
+    try:
+        np.testing.assert_equal(a, b)
+    except AssertionError:
+        return False
+    return True
+
+
 def aec_trace(seed: int, steps: int, **params) -> list:
     """Every agent-step's (agent, observation, reward, termination, truncation, info)."""
     env = foraging_v0.env(puck_placement="random", steps_per_run=300, **params)
@@ -89,16 +98,16 @@ def test_a_seed_fixes_a_thousand_steps_of_observations_rewards_and_infos():
     """PettingZoo 1.27's parallel_seed_test stops after one step; this goes on, across resets."""
     first, again, other = aec_trace(4, 1000), aec_trace(4, 1000), aec_trace(5, 1000)
     assert sum(step[3] or step[4] for step in first) >= 3  # episodes ended and restarted
-    assert data_equivalence(first, again)
-    assert not data_equivalence(first, other)
+    assert same(first, again)
+    assert not same(first, other)
     local = aec_trace(4, 1000, observation="local")
-    assert data_equivalence(local, aec_trace(4, 1000, observation="local"))
-    assert data_equivalence(parallel_trace(4, 1000), parallel_trace(4, 1000))
-    assert not data_equivalence(parallel_trace(4, 1000), parallel_trace(6, 1000))
+    assert same(local, aec_trace(4, 1000, observation="local"))
+    assert same(parallel_trace(4, 1000), parallel_trace(4, 1000))
+    assert not same(parallel_trace(4, 1000), parallel_trace(6, 1000))
 
 
 def test_deferred_selection_changes_nothing_for_agents_that_do_not_draw():
-    assert data_equivalence(aec_trace(8, 2000), aec_trace(8, 2000, defer_selection=True))
+    assert same(aec_trace(8, 2000), aec_trace(8, 2000, defer_selection=True))
 
 
 def test_gymnasium_check_env_on_the_single_robot_env():

@@ -117,4 +117,4 @@ def test_the_parallel_env_is_the_aec_round_given_the_same_actions():
         rounds += 1
     assert rounds == 3000 or not all(truncations.values())
     assert all(aec.terminations.values()) or all(aec.truncations.values())
-    assert infos["robot_0"]["metrics"] == aec.infos["robot_0"]["metrics"]
+    np.testing.assert_equal(infos["robot_0"]["metrics"], aec.infos["robot_0"]["metrics"])
