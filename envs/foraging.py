@@ -9,8 +9,8 @@ that moment, and puts it in ``infos[agent]``:
 ``repulsion``  the action repulsion imposes on this step (another robot within 300 mm), or -1
                when the agent's own action counts. Whatever action is given, a repelled robot
                takes this one;
-``sight``      what the robot senses (the paper's "available states S_t"): a ``Sight`` record,
-               ``sight.x[a], sight.z[a], sight.g[a]`` the state action a would lead to.
+``sight``      what the robot senses (the paper's "available states S_t"): a (4, 3) int array,
+               row a the state (x, z, G) action a would lead to (where it is, if blocked).
 
 After its step, ``infos[agent]`` holds what the step did, for off-policy learners:
 
@@ -30,9 +30,9 @@ Same seed, same trajectory as ``ForagingModel``: the environment draws from one 
 ``np.random.default_rng(seed)``) in the model's order. ``step`` selects the next robot (the
 round's shuffle and repulsion's tie draws) in the same compiled call as the move. A learner that
 draws from ``np_random`` after its step, as the built-in policies do (``PolicyAgent``), needs
-those draws to come first: with ``defer_selection=True`` the next robot is selected only when
-``agent_selection`` is next read. Both give the same trajectory for agents that do not draw
-from ``np_random``.
+those draws to come first: with ``defer_selection=True`` the next robot is selected (and a
+finished run closed, its metrics measured) only when ``agent_selection`` is next read. Both
+give the same trajectory for agents that do not draw from ``np_random``.
 """
 
 from __future__ import annotations

@@ -14,8 +14,9 @@ drawing from the same ``Generator``, so that a seed gives the model's trajectory
                 the shuffled order, each robot's action given beforehand.
 
 A policy's own draws (``choose``, ``learn``) fall between ``select`` and ``take`` and after
-``take``: the environment calls ``select`` only when its next agent is asked for
-(``ForagingEnv.agent_selection``), so a ``PolicyAgent`` learns before the next robot's draws.
+``take``. By default the AEC step calls ``take_then_select``; with ``defer_selection`` it calls
+``take`` alone and ``select`` when its next agent is asked for (``ForagingEnv.agent_selection``),
+so that a ``PolicyAgent`` learns before the next robot's draws, as in the model.
 
 Calling compiled code from Python costs what numba's dispatch costs: typing a record of two
 dozen arrays (about 17 us) and unboxing a numpy ``Generator`` (about 15 us, three

@@ -25,7 +25,7 @@ from swarm_forage.model.kernel import engine
 from swarm_forage.model.metrics import METRICS
 from swarm_forage.model.rules import ACTIONS, COLLIDED, DEPOSITED, MOVED, PICKED
 from swarm_forage.model.scenario import PARAMETERS, ForagingScenario, layout
-from swarm_forage.model.state import RUN, RUN_STEP, STARTED, Sim, allocate
+from swarm_forage.model.state import RUN, STARTED, Sim, allocate
 from swarm_forage.visualization.render import Renderer
 
 OBSERVATIONS = ("state", "local")
@@ -104,9 +104,10 @@ class Task:
         self.rng: np.random.Generator | None = None
         self.handle = (0, 0, 0, 0, 0)
         self.sets = 0  # seeded resets so far: a new set each
-        # compiled for this state's types once; called without numba's dispatch
         self.sight = np.zeros((4, 3), np.int64)  # the parallel round's scratch
-        self.known: list[tuple[int, int, int]] = []  # every robot's (x, z, G), kept by take
+        # every robot's (x, z, G): read at a run's start, then kept by the AEC env's steps
+        self.known: list[tuple[int, int, int]] = []
+        # compiled for this state's types once; called without numba's dispatch
         sim, handle = self.sim, self.handle
         self._begin = steps.direct(steps.begin_run, sim, handle)
         self._select = steps.direct(steps.select, sim, 0, handle, self.sight)
@@ -122,7 +123,7 @@ class Task:
     # --- spaces ---------------------------------------------------------------------------
 
     def observation_space(self) -> spaces.Space:
-        """A fresh space: what ``observe`` returns."""
+        """A fresh space: what ``state`` (or ``local``, with ``observation="local"``) returns."""
         if self.observation == "state":
             return spaces.MultiDiscrete(np.array([self.width, self.height, 2]), dtype=np.int64)
         shape = (len(steps.VIEW_CHANNELS), self.view, self.view)
@@ -160,7 +161,7 @@ class Task:
         self.refresh()
 
     def refresh(self) -> None:
-        """Read every robot's state afresh (after a run begins, or a parallel round)."""
+        """Read every robot's state afresh (``known``)."""
         swarm = self.sim.swarm
         self.known = list(zip(*swarm.pos.T.tolist(), swarm.carrying.tolist(), strict=True))
 
@@ -179,11 +180,6 @@ class Task:
         """The current run's number in the set, from 1 (``ForagingModel.run``)."""
         clock = self.sim.floor.clock
         return int(clock[RUN]) + (1 if clock[STARTED] else 0)
-
-    @property
-    def run_step(self) -> int:
-        """Time-steps into the current run."""
-        return int(self.sim.floor.clock[RUN_STEP])
 
     # --- turns ------------------------------------------------------------------------------
 
@@ -204,10 +200,6 @@ class Task:
         out = np.empty((len(steps.VIEW_CHANNELS), self.view, self.view), np.float32)
         self._view(self.sim, i, out)
         return out
-
-    def observe(self, i: int) -> np.ndarray:
-        """Robot i's observation, a new array each call."""
-        return self.state(i) if self.observation == "state" else self.local(i)
 
     def observe_all(self) -> np.ndarray:
         """Every robot's observation, ``[i]`` for robot i, in one new array."""
@@ -237,8 +229,8 @@ class Task:
 def text_map(sim: Sim) -> str:
     """The arena now as text, north up: ``#`` wall, ``H`` home, ``P`` puck, ``.`` floor.
 
-    Robots show as their numbers (0-9, then a-z, then ``R``); a robot carrying a puck is listed
-    under the map with its state.
+    Robots show as their numbers (0-9, then a-z, then ``R``); the robots carrying a puck are
+    listed under the map.
     """
     world, floor, swarm = sim.world, sim.floor, sim.swarm
     grid = np.full(world.obstacle.shape, ".", dtype="<U1")
