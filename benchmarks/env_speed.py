@@ -111,14 +111,14 @@ def lbforaging(sight: int) -> Callable[[float], float] | None:
 def split_aec_step(seconds: float) -> tuple[float, float]:
     """Microseconds per AEC step: the whole step, and its one compiled call alone.
 
-    The compiled call (``steps.take_then_select``) moves the robot and selects the next one;
-    the rest of the step is Python.
+    The compiled call (``steps.take_then_select``) moves the robot, selects the next one and
+    makes its observation; the rest of the step is Python.
     """
     whole = 1e6 / aec("state")(seconds)
     env = foraging_v0.env(robots=ROBOTS, pucks=FOOD)
     env.reset(seed=1)
     task, call = env.task, env._take_then_select  # the step's compiled part, called bare
-    sight = np.empty((4, 3), np.int64)
+    sight, seen = np.empty((4, 3), np.int64), np.empty(3, np.int64)
     calls, i = 0, 0
     start = time.process_time()
     while time.process_time() - start < seconds:
@@ -127,7 +127,7 @@ def split_aec_step(seconds: float) -> tuple[float, float]:
             last = k == ROBOTS - 1
             following = 0 if last else k + 1
             *_, over, _, _, _, _, i, _ = call(
-                task.sim, i, ACTIONS[calls & MASK], False, last, following, task.handle, sight
+                task.sim, i, ACTIONS[calls & MASK], False, last, following, task.handle, sight, seen
             )
             calls += 1
             if over:

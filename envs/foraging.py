@@ -121,8 +121,10 @@ class ForagingEnv(AECEnv):
         self.defer_selection = bool(defer_selection)
         task = self.task
         self._take_then_select = steps.direct(
-            steps.take_then_select, task.sim, 0, 0, False, False, 0, task.handle, task.sight
+            steps.take_then_select[observation],
+            *(task.sim, 0, 0, False, False, 0, task.handle, task.sight, task.seen.take()),
         )
+        self._ready: tuple[int, np.ndarray] | None = None  # (robot, observation) made ahead
 
     # --- the API's spaces -----------------------------------------------------------------
 
@@ -190,6 +192,7 @@ class ForagingEnv(AECEnv):
         self.truncations = dict.fromkeys(self.agents, False)
         self.infos = {agent: {} for agent in self.agents}
         self._skip_agent_selection = None
+        self._ready = None
         self._turn = 0
         self._rewarded = None
         self._pending = True
@@ -222,13 +225,15 @@ class ForagingEnv(AECEnv):
         following = 0 if last else turn + 1
         task = self.task
         i = self._index[agent]
+        self._ready = None
         if self.defer_selection:
             r, event, over, won, x, z, g = task.take(task.sim, i, taken, repelled, last)
-        else:
-            sight = np.empty((4, 3), np.int64)
+        else:  # the move, the next robot's selection and its observation, in one call
+            sight, seen = task.sights.take(), task.seen.take()
             r, event, over, won, x, z, g, j, forced_next = self._take_then_select(
-                task.sim, i, taken, repelled, last, following, task.handle, sight
+                task.sim, i, taken, repelled, last, following, task.handle, sight, seen
             )
+            self._ready = (j, seen)
         task.known[i] = (x, z, g)
         rewards = self.rewards
         if self._rewarded is not None:
@@ -271,7 +276,12 @@ class ForagingEnv(AECEnv):
     def observe(self, agent: str) -> np.ndarray:
         if not self._has_reset:
             raise UsageError("call reset() before observe()")
-        return self._observe(self._index[agent])
+        i = self._index[agent]
+        ready = self._ready
+        if ready is not None and ready[0] == i:  # made by the step, handed out once
+            self._ready = None
+            return ready[1]
+        return self._observe(i)
 
     def robot_state(self, agent: str) -> np.ndarray:
         """The agent's state (x, z, G), whatever it observes: what a Q-table is indexed by."""

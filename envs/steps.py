@@ -9,7 +9,8 @@ drawing from the same ``Generator``, so that a seed gives the model's trajectory
                 (``repulsion``, with its tie draws) and what the robot senses (``sense``);
 ``take``        its action is applied (``act``); after the round's last robot the clock
                 advances (``tick``) and the run may be over (``run_over``, ``all_home``);
-``take_then_select``  both in one call, when nothing may draw between them;
+``take_then_select``  both in one call, when nothing may draw between them, with the next
+                robot's observation;
 ``play_round``  the parallel environment's round: ``select`` then ``take`` for every robot in
                 the shuffled order, each robot's action given beforehand.
 
@@ -162,18 +163,19 @@ def take(sim, i, a, forced, last):
     return move.r, move.event, over, won, move.nx, move.nz, move.ng
 
 
-@rule
-def take_then_select(sim, i, a, forced, last, k, handle, sight):
+def _take_then_select(sim, i, a, forced, last, k, handle, sight, seen):
     """``take``, then (unless the run is over) ``select`` the k-th robot: one call for both.
 
     Returns ``take``'s tuple, then the next robot and repulsion's verdict (-1, -1 when the run
-    is over).
+    is over); ``seen`` gets the next robot's observation (``observe_into``), ``sight`` what it
+    senses. Compiled once per kind of observation (``take_then_select``).
     """
     r, event, over, won, x, z, g = take(sim, i, a, forced, last)
     j = -1
     forced_next = -1
     if not over:
         j, forced_next = select(sim, k, handle, sight)
+        observe_into(sim, j, seen)
     return r, event, over, won, x, z, g, j, forced_next
 
 
@@ -249,3 +251,25 @@ def states(sim, out):
         out[i, 0] = sim.swarm.pos[i, 0]
         out[i, 1] = sim.swarm.pos[i, 1]
         out[i, 2] = sim.swarm.carrying[i]
+
+
+@rule
+def state_of(sim, i, out):
+    """Robot i's state (x, z, G) into ``out``."""
+    out[0] = sim.swarm.pos[i, 0]
+    out[1] = sim.swarm.pos[i, 1]
+    out[2] = sim.swarm.carrying[i]
+
+
+#: ``_take_then_select`` for each kind of observation.
+take_then_select = {
+    "state": specialise(_take_then_select, "state", observe_into=state_of),
+    "local": specialise(_take_then_select, "local", observe_into=local_view),
+}
+
+
+def _unbound(*args):  # pragma: no cover - bound by specialise
+    raise NotImplementedError("bound per observation by take_then_select")
+
+
+observe_into = _unbound

@@ -72,6 +72,27 @@ def scenario_for(params: dict[str, Any], repulsion: bool, max_cycles: int | None
         raise UsageError(str(err)) from None
 
 
+class Slab:
+    """New arrays of one shape, carved from larger blocks: cheaper than allocating each one.
+
+    Each array handed out is its own memory (a row of a block no one else gets), so users may
+    keep or change it; a block lives as long as one of its rows does.
+    """
+
+    def __init__(self, shape: tuple[int, ...], dtype: Any, rows: int = 1024) -> None:
+        self.shape, self.dtype, self.rows = shape, dtype, rows
+        self._block = np.empty((0, *shape), dtype)
+        self._next = 0
+
+    def take(self) -> np.ndarray:
+        if self._next == len(self._block):
+            self._block = np.empty((self.rows, *self.shape), self.dtype)
+            self._next = 0
+        row = self._block[self._next]
+        self._next += 1
+        return row
+
+
 class Task:
     """A scenario's world and state, observed and drawn; the environments' shared core."""
 
@@ -105,6 +126,11 @@ class Task:
         self.handle = (0, 0, 0, 0, 0)
         self.sets = 0  # seeded resets so far: a new set each
         self.sight = np.zeros((4, 3), np.int64)  # the parallel round's scratch
+        self.sights = Slab((4, 3), np.int64)  # infos' sight arrays
+        if observation == "state":
+            self.seen = Slab((3,), np.int64)  # observations made ahead (ForagingEnv.step)
+        else:
+            self.seen = Slab((len(steps.VIEW_CHANNELS), view, view), np.float32)
         # every robot's (x, z, G): read at a run's start, then kept by the AEC env's steps
         self.known: list[tuple[int, int, int]] = []
         # compiled for this state's types once; called without numba's dispatch
@@ -185,7 +211,7 @@ class Task:
 
     def select(self, k: int) -> tuple[int, int, np.ndarray]:
         """The k-th robot of the round: ``(i, forced, sight)`` (``steps.select``)."""
-        sight = np.empty((4, 3), np.int64)
+        sight = self.sights.take()
         i, forced = self._select(self.sim, k, self.handle, sight)
         return i, forced, sight
 
