@@ -87,6 +87,7 @@ def test_the_wheel_holds_one_top_level_package_with_its_data(wheel: Path) -> Non
         "swarm_forage/agents/policies/fifo_list.py",
         "swarm_forage/experiments/sweeps.py",
         "swarm_forage/visualization/app.py",
+        "swarm_forage/envs/foraging_v0.py",
     ):
         assert shipped in names, shipped
 
