@@ -24,8 +24,28 @@ ROOT = Path(__file__).resolve().parent.parent
 
 WORKER = textwrap.dedent(
     """
-    import json, sys, time
-    sys.path.insert(0, sys.argv[1]) if sys.argv[1] else None
+    import importlib.util, json, sys, time, tomllib
+    from pathlib import Path
+    if sys.argv[1]:
+        # The other tree's own modules, not this tree's editable install: its swarm_forage
+        # subpackages live in top-level folders (package-dir), which sys.path alone does not
+        # reach, so they would resolve to this tree's files.
+        tree = Path(sys.argv[1])
+        sys.path.insert(0, str(tree))
+        setup = tomllib.loads((tree / "pyproject.toml").read_text()).get("tool", {})
+        dirs = setup.get("setuptools", {}).get("package-dir", {})
+
+        class OtherTree:
+            @staticmethod
+            def find_spec(name, path=None, target=None):
+                if dirs.get(name, name) == name:
+                    return None
+                folder = tree / dirs[name]
+                return importlib.util.spec_from_file_location(
+                    name, folder / "__init__.py", submodule_search_locations=[str(folder)]
+                )
+
+        sys.meta_path.insert(0, OtherTree)
     try:
         from swarm_forage.model.kernel import simulate_set
         from swarm_forage.model.scenario import ForagingScenario
@@ -44,7 +64,8 @@ WORKER = textwrap.dedent(
             runs = result.runs
         steps = int(runs["steps"].sum()) * scenario.robots
         digest = runs[["steps", "pucks_home", "collisions"]].to_numpy().sum(axis=0).tolist()
-        print(json.dumps({"rate": steps / best, "check": digest}), flush=True)
+        source = sys.modules[simulate_set.__module__].__file__
+        print(json.dumps({"rate": steps / best, "check": digest, "source": source}), flush=True)
     """
 )
 
@@ -95,6 +116,8 @@ def main() -> None:
                 for _ in range(args.rounds):
                     a = ask(before, policy, args.repeats)
                     b = ask(after, policy, args.repeats)
+                    if not Path(a["source"]).resolve().is_relative_to(tree.resolve()):
+                        raise SystemExit(f"{args.revision}'s worker ran {a['source']}")
                     if a["check"] != b["check"]:
                         raise SystemExit(f"{policy}: the two trees give different runs")
                     old.append(a["rate"])
