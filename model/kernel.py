@@ -208,7 +208,7 @@ def _engine(policy: type[Policy], metrics: tuple) -> Engine:
     senses = "senses" in policy.CAPABILITIES
     bound = {"policy_choose": internal(policy.choose), "policy_learn": internal(policy.learn)}
     choose = specialise(rules.choose, tag, inline=True, POLICY_SENSES=senses, **bound)
-    decide = specialise(rules.decide, tag, inline=True, choose=choose)
+    decide = specialise(rules.decide, tag, inline=True, POLICY_SENSES=senses, choose=choose)
     learn = specialise(rules.learn, tag, inline=True, **bound)
     step = specialise(rules.robot_step, tag, inline=True, decide=decide, learn=learn)
     names = ",".join(name for name, _ in metrics)

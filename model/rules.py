@@ -526,7 +526,11 @@ def decide(sim, i, params, rng):
     if a >= 0:
         return a, True
     me = robot(sim.swarm, i)
-    sight = sense(cells(sim.world, sim.floor), me.x, me.z, me.g)
+    # sensing costs four neighbour lookups; a policy that does not sense never pays for them
+    if POLICY_SENSES:
+        sight = sense(cells(sim.world, sim.floor), me.x, me.z, me.g)
+    else:
+        sight = unsensed(me.x, me.z, me.g)
     return choose(me, sight, sim.floor.clock, sim.protocol, params, rng), False
 
 
