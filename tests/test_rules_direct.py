@@ -729,3 +729,87 @@ def test_parameter_values_print_as_a_person_writes_them():
         "1e+20",
         "-7.5",
     )
+
+
+def test_fifo_list_lists_an_action_only_for_its_own_state():
+    memory = np.zeros(3 + 4, np.int64)
+    memory[0] = 3
+    for k in range(3, 6):
+        remember(memory, k, 1, 0)  # listed: (5, 1, 0), (4, 1, 0), (3, 1, 0)
+    # action 1 leads to (0, 1, 0): not listed, though a listed key is larger than its key
+    sight = Sight((5, 0, 9, 8), (1, 1, 1, 1), (0, 0, 0, 0))
+    assert listed_actions(memory, sight) == 0b0001
+
+
+def test_repulsion_reaches_a_distant_robot_within_a_long_reach():
+    # squared distances of 100 and more: the "no robot yet" starting value must exceed them
+    b = Bench(robots=2, repulsion_mm=1e12)
+    b.place(0, 1, 1)
+    b.place(1, 9, 10)
+    grid = rules.cells(b.sim.world, b.sim.floor)
+    for seed in range(5):  # no tie to break: the same answer whatever the draw
+        rng = np.random.default_rng(seed)
+        assert rules.repulsion_action(grid, b.pos, 0, b.sim.physics.repulsion_r2, rng) == SOUTH
+
+
+def test_repulsion_scope_is_read_by_value_not_identity():
+    scope = "".join(["search", "ing"])  # equal to "searching", but another string object
+    assert Bench(robots=2, repulsion_scope=scope).sim.physics.repulsion_searching_only
+    assert not Bench(robots=2, repulsion_scope="all").sim.physics.repulsion_searching_only
+
+
+def test_whole_numbers_span_the_full_64_bits_both_ways():
+    from swarm_forage.model.params import Param
+
+    unbounded = Param("k", int, 0, label="k", doc="a whole number", source="test")
+    unbounded.check(-(2**63))
+    unbounded.check(2**63 - 1)
+    for outside in (-(2**63) - 1, 2**63):
+        with pytest.raises(ValueError, match="64 bits"):
+            unbounded.check(outside)
+
+
+def test_the_docs_table_has_a_row_per_parameter_and_says_each_range():
+    from swarm_forage.model.params import Param, table
+
+    flag = Param("flag", bool, True, label="flag", doc="a switch", source="A1")
+    rate = Param("rate", float, 0.5, label="rate", doc="a rate", source="eq. 2", low=0.0, high=1.0)
+    mode = Param("mode", str, "a", label="mode", doc="a mode", source="A2", choices=("a", "b"))
+    lines = table([flag, rate, mode]).splitlines()
+    assert lines[2:] == [
+        "| `flag` | True | True / False | a switch | A1 |",
+        "| `rate` | 0.5 | in [0, 1] | a rate | eq. 2 |",
+        "| `mode` | a | a / b | a mode | A2 |",
+    ]
+
+
+def test_a_state_table_holds_every_state_x_z_g_by_four_actions():
+    scenario = ForagingScenario()
+    table, _ = RMax.new_state(scenario, 7, 5, robots=3)
+    assert table.shape == (3, 7, 5, 2, 4)
+    assert EpsilonGreedy.new_state(scenario, 7, 5)[0].shape == (1, 1, 1, 4)  # keeps none
+
+
+def test_repulsion_finds_the_same_neighbours_by_robot_list_and_by_disc_scan():
+    # 4 robots: the list of positions is checked (2 x 4 <= 7 x 7 cells of the disc); with 25
+    # more far away (2 x 29 > 49) the disc's cells are scanned instead: same action, same draws
+    draws = np.random.default_rng(7)
+    cells = [(x, z) for x in range(4, 11) for z in range(4, 11) if (x, z) != (7, 7)]
+    repelled = 0
+    for _ in range(40):
+        near = [cells[k] for k in draws.choice(len(cells), size=3, replace=False)]
+        seed = int(draws.integers(1 << 30))
+        answers = []
+        for far in (0, 25):
+            b = Bench(30, 30, robots=4 + far)
+            b.place(0, 7, 7)
+            for k, (x, z) in enumerate(near, start=1):
+                b.place(k, x, z)
+            for k in range(far):
+                b.place(4 + k, k, 29)
+            grid = rules.cells(b.sim.world, b.sim.floor)
+            rng = np.random.default_rng(seed)
+            answers.append(rules.repulsion_action(grid, b.pos, 0, 9.0, rng))
+        assert answers[0] == answers[1], near
+        repelled += answers[0] >= 0
+    assert repelled >= 20  # most placements have a robot within the 3-cell radius
