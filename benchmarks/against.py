@@ -46,12 +46,14 @@ WORKER = textwrap.dedent(
                 )
 
         sys.meta_path.insert(0, OtherTree)
-    try:
-        from swarm_forage.model.kernel import simulate_set
-        from swarm_forage.model.scenario import ForagingScenario
-    except ImportError:  # the layout before swarm_forage
+    if sys.argv[1] and not (Path(sys.argv[1]) / "swarm_forage").is_dir():
+        # the layout before swarm_forage (top-level packages): importing swarm_forage here
+        # would find this tree's editable install and compare this tree with itself
         from model.kernel import simulate_set
         from model.scenario import ForagingScenario
+    else:
+        from swarm_forage.model.kernel import simulate_set
+        from swarm_forage.model.scenario import ForagingScenario
     for line in sys.stdin:
         policy, repeats = line.split()
         scenario = ForagingScenario(policy=policy)
@@ -96,6 +98,8 @@ def main() -> None:
     parser.add_argument("revision", help="the git revision to compare against, e.g. e862f05")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--rounds", type=int, default=2, help="ABAB rounds per policy")
+    parser.add_argument("--policies", nargs="+", help="only these (default: the paper's nine)")
+    parser.add_argument("--versus", help="measure this revision instead of this tree (bisecting)")
     args = parser.parse_args()
     from swarm_forage.agents.policies import PAPER_POLICIES
 
@@ -106,12 +110,20 @@ def main() -> None:
             check=True,
             capture_output=True,
         )
+        other = Path(tmp) / "after"
+        if args.versus:
+            subprocess.run(
+                ["git", "-C", str(ROOT), "worktree", "add", "--detach", str(other), args.versus],
+                check=True,
+                capture_output=True,
+            )
         try:
-            before, after = worker(tree), worker(None)
+            before, after = worker(tree), worker(other if args.versus else None)
             print(f"kernel robot-steps/s, paper's set, best of {args.repeats} x {args.rounds}")
-            print(f"| policy | {args.revision} | this tree | change |\n|---|---|---|---|")
+            label = args.versus or "this tree"
+            print(f"| policy | {args.revision} | {label} | change |\n|---|---|---|---|")
             changes = []
-            for policy in PAPER_POLICIES:
+            for policy in args.policies or PAPER_POLICIES:
                 old, new = [], []
                 for _ in range(args.rounds):
                     a = ask(before, policy, args.repeats)
@@ -135,11 +147,12 @@ def main() -> None:
                 proc.stdin.close()
                 proc.wait()
         finally:
-            subprocess.run(
-                ["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tree)],
-                check=False,
-                capture_output=True,
-            )
+            for folder in (tree, other):
+                subprocess.run(
+                    ["git", "-C", str(ROOT), "worktree", "remove", "--force", str(folder)],
+                    check=False,
+                    capture_output=True,
+                )
 
 
 if __name__ == "__main__":
