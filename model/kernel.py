@@ -206,7 +206,11 @@ def engine(policy: type[Policy] | str) -> Engine:
 def _engine(policy: type[Policy], metrics: tuple) -> Engine:
     tag = policy.NAME
     senses = "senses" in policy.CAPABILITIES
-    bound = {"policy_choose": internal(policy.choose), "policy_learn": internal(policy.learn)}
+    # inlined at numba's level: a call would copy the robot's record (its arrays' structs)
+    bound = {
+        "policy_choose": specialise(policy.choose, tag, inline=True),
+        "policy_learn": specialise(policy.learn, tag, inline=True),
+    }
     choose = specialise(rules.choose, tag, inline=True, POLICY_SENSES=senses, **bound)
     decide = specialise(rules.decide, tag, inline=True, POLICY_SENSES=senses, choose=choose)
     learn = specialise(rules.learn, tag, inline=True, **bound)
@@ -219,7 +223,7 @@ def _engine(policy: type[Policy], metrics: tuple) -> Engine:
     ends = {"write_metrics": write, "finish_run": internal(finish_run)}
     # The compiled loop's own parts take the whole Sim: compiled without Python wrappers.
     loop = {
-        "play_round": specialise(play_round, tag, internal=True, robot_step=step),
+        "play_round": specialise(play_round, tag, inline=True, robot_step=step),
         "start_run": specialise(start_run, tag, internal=True, **begins),
         "close_run": specialise(close_run, chain, internal=True, **ends),
         "start_set": specialise(start_set, tag, internal=True, **sets),

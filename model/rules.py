@@ -153,7 +153,7 @@ def temperature(t_max, decay, t):
 # --- sensing and moving ---------------------------------------------------------------------
 
 
-@rule
+@rule(inline=True)
 def cells(world, floor):
     """The ``Grid`` of a set's state: what a move is resolved against."""
     return Grid(world.obstacle, world.home, floor.puck, floor.occupant)
@@ -168,7 +168,7 @@ def blocked(grid, x, z):
     return grid.obstacle[x, z] or grid.occupant[x, z] >= 0
 
 
-@rule
+@rule(inline=True)
 def resolve_move(grid, x, z, g, a):
     """Where action ``a`` takes a robot in state (x, z, G), and what happens.
 
@@ -246,7 +246,7 @@ def _nearer(m, x, z, nx, nz):
     )
 
 
-@rule
+@rule(inline=True)
 def repulsion_action(grid, pos, i, reach2, rng):
     """Repulsion: with another robot within the radius, move as far from it as possible.
 
@@ -301,7 +301,7 @@ def max_q(q, x, z, g):
     return best
 
 
-@rule
+@rule(inline=True)
 def q_update(me, move, physics):
     """Paper eq. (15), Q-learning: Q(s,a) += alpha (r + gamma max_a' Q(s',a') - Q(s,a)).
 
@@ -419,7 +419,7 @@ def set_over(clock, protocol):
 # --- one robot's step -----------------------------------------------------------------------
 
 
-@rule
+@rule(inline=True)
 def robot(swarm, i):
     """Robot ``i`` as a rule sees it: its state and its rows of the swarm's arrays."""
     return Robot(
@@ -434,7 +434,7 @@ def robot(swarm, i):
     )
 
 
-@rule
+@rule(inline=True)
 def record_event(log, clock, i, kind, x, z):
     """Append an event to the log, if the log is on (capacity > 0) and has room."""
     k = log.count[0]

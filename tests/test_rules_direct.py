@@ -813,3 +813,74 @@ def test_repulsion_finds_the_same_neighbours_by_robot_list_and_by_disc_scan():
         assert answers[0] == answers[1], near
         repelled += answers[0] >= 0
     assert repelled >= 20  # most placements have a robot within the 3-cell radius
+
+
+# --- a fresh sample's survivors (tools/mutation.sh, 60 mutants) ---------------------------------
+
+
+def test_resetting_the_world_zeroes_each_robots_gauge():
+    b = Bench(4, 4, robots=2)
+    b.sim.swarm.gauge[:] = 5.0
+    rules.reset_world(b.sim, np.random.default_rng(0))
+    assert (b.sim.swarm.gauge == 0.0).all()
+
+
+def test_a_policy_declaring_a_derived_value_is_refused_naming_it():
+    from swarm_forage.agents.policies import check_declarations
+    from swarm_forage.model.params import Param
+
+    class Clash(ProbabilityMatching):
+        NAME = "clash"
+        PARAMS = (*ProbabilityMatching.PARAMS, Param("floor", float, 0.0, label="f", doc="f"))
+
+    with pytest.raises(ValueError, match="'floor' is both declared and derived"):
+        check_declarations(Clash)
+
+
+def test_a_sim_keeps_no_event_log_unless_asked():
+    b = Bench(4, 4, robots=2)
+    assert b.sim.log.rows.shape[0] == 0
+    assert Bench(4, 4, robots=2, events=8).sim.log.rows.shape[0] == 8
+
+
+@pytest.mark.parametrize(
+    ("text", "value"), [("yes", True), ("On", True), ("1", True), ("no", False), ("off", False)]
+)
+def test_switches_read_from_text(text, value):
+    from swarm_forage.model.params import Param
+
+    assert Param("flag", bool, False, label="flag", doc="a switch").coerce(text) is value
+
+
+def test_fifo_list_keys_each_action_by_its_own_gripper_state():
+    memory = np.zeros(3 + 4, np.int64)
+    memory[0] = 4
+    remember(memory, 2, 3, 1)  # listed: (2, 3, G = 1) only
+    # actions 1 and 2 both lead to (2, 3): only action 1's carries (G = 1)
+    sight = Sight((0, 2, 2, 0), (0, 3, 3, 0), (0, 1, 0, 0))
+    assert listed_actions(memory, sight) == 0b0010
+
+
+def test_unregistering_a_metric_removes_that_one_only():
+    before = [m.name for m in metrics.METRICS]
+    extra = metrics.Metric("zz_extra", metrics.METRICS[0].rule, "extra", "a test metric")
+    first = metrics.Metric("aa_extra", metrics.METRICS[0].rule, "extra", "a test metric")
+    metrics.register_metric(extra)
+    metrics.register_metric(first)
+    try:
+        metrics.unregister_metric("zz_extra")
+        assert [m.name for m in metrics.METRICS] == [*before, "aa_extra"]
+    finally:
+        metrics.unregister_metric("zz_extra")
+        metrics.unregister_metric("aa_extra")
+    assert [m.name for m in metrics.METRICS] == before
+
+
+def test_counts_cover_every_cell_of_an_oblong_arena():
+    visited = np.zeros((5, 3, 2), np.bool_)
+    seen = np.zeros((5, 3, 2), np.bool_)
+    visited[4, 2, 1] = visited[0, 2, 0] = True
+    seen[3, 2, 0] = True
+    assert metrics.count_states(visited) == 2 and metrics.count_cells(visited) == 2
+    assert metrics.count_states_with(visited, seen) == 3
+    assert metrics.count_cells_with(visited, seen) == 3

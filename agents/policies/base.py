@@ -82,6 +82,8 @@ class Policy:
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
         fields = [getattr(p, "name", str(p)) for p in cls.PARAMS] + list(cls.DERIVED)
+        # a name given twice is reported by ``check_declarations`` in words, at registration
+        fields = list(dict.fromkeys(fields))
         name = "".join(part.capitalize() for part in (cls.NAME or cls.__name__).split("-"))
         cls.Params = namedtuple(f"{name}Params", fields)  # a record numba compiles against
         cls.Params.__module__ = cls.__module__  # pickled by reference in numba's cache index
