@@ -884,3 +884,36 @@ def test_counts_cover_every_cell_of_an_oblong_arena():
     assert metrics.count_states(visited) == 2 and metrics.count_cells(visited) == 2
     assert metrics.count_states_with(visited, seen) == 3
     assert metrics.count_cells_with(visited, seen) == 3
+
+
+# --- a further fresh sample's survivors (tools/mutation.sh, 80 mutants) -------------------------
+
+
+def test_random_pucks_are_a_partial_fisher_yates_shuffle_of_the_floor_cells():
+    b = Bench(3, 2, robots=1)  # Bench: random placement of one puck over the 6 floor cells
+    cells = b.sim.world.floor_cells.tolist()
+    for seed in range(12):
+        u = draws(seed, 1)[0]
+        rules.reset_world(b.sim, np.random.default_rng(seed))
+        x, z = cells[int(u * len(cells))]  # j = 0 + random_index(6): the cell drawn
+        assert np.argwhere(b.puck).tolist() == [[x, z]], seed
+
+
+def test_an_event_log_of_one_row_still_logs():
+    b = Bench(5, 5, robots=1, events=1)
+    b.place(0, 2, 2)
+    b.puck[2, 3] = True
+    rules.act.py_func(b.sim, 0, NORTH, False)
+    assert b.sim.log.count[0] == 1 and b.sim.log.rows[0, 3] == PICKUP
+
+
+def test_a_parameter_is_required_unless_declared_optional():
+    from swarm_forage.model.params import Param
+
+    required = Param("rate", float, 0.5, label="rate", doc="a rate")
+    with pytest.raises(ValueError, match="rate must be given"):
+        required.check(None)
+    beta = Param("beta", float, None, label="beta", doc="a rate", optional=True)
+    beta.check(None)
+    assert beta.coerce("None") is None and beta.coerce(" none ") is None
+    assert beta.coerce("0.25") == 0.25
