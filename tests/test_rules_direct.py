@@ -917,3 +917,67 @@ def test_a_parameter_is_required_unless_declared_optional():
     beta.check(None)
     assert beta.coerce("None") is None and beta.coerce(" none ") is None
     assert beta.coerce("0.25") == 0.25
+
+
+# --- declarations pinned: the paper's values, which metrics are Table I's ----------------------
+
+
+def test_rmax_counts_a_pair_tried_more_than_c_times_as_known():
+    params = RMax.Params(rmax_c=3, rmax_value=37.0, epsilon=0.0)
+    me = robot([1.0, 9.0, 2.0, 3.0], table_row=[7.0, 4.0, 3.0, 12.0])  # all tried C or more
+    for seed in range(10):  # epsilon 0: greedy, never the unknown-first random choice
+        assert RMax.choose(me, SIGHT, params, 0, np.random.default_rng(seed)) == 1
+
+
+def test_the_papers_values_are_the_declared_defaults():
+    from swarm_forage.model.scenario import PARAMETERS
+
+    paper = {
+        "runs": 40,
+        "steps_per_run": 30000,
+        "robots": 3,
+        "pucks": 10,
+        "repulsion_mm": 300.0,
+        "reward_pickup": 100.0,
+        "reward_deposit": 100.0,
+        "penalty_collision": -1.0,
+        "penalty_carry": -1.0,
+        "penalty_home": -1.0,
+        "epsilon": 0.2,
+        "t_max": 500.0,
+        "decay": 0.009,
+        "p_min": 0.1,
+        "n0": 7,
+        "n_min": 2,
+        "n_max": 15,
+    }
+    assert {name: PARAMETERS[name].default for name in paper} == paper
+
+
+def test_table_i_columns_fractions_and_live_metrics_are_declared():
+    assert [m.name for m in metrics.METRICS if m.table] == [
+        "pucks_home",
+        "collisions",
+        "explored_states",
+    ]
+    assert [m.name for m in metrics.METRICS if m.fraction] == [
+        "explored_states",
+        "explored_states_cumulative",
+        "explored_area",
+        "explored_area_cumulative",
+    ]
+    assert all(m.live for m in metrics.METRICS)
+
+
+def test_what_a_value_must_be_is_said_in_words():
+    from swarm_forage.model.params import INT_MAX, Param
+
+    def declared(kind, **bounds):
+        return Param("v", kind, kind(1), label="v", doc="v", **bounds)
+
+    assert declared(float).allowed() == "a finite number"
+    assert declared(int).allowed() == f"a whole number of at most {INT_MAX}"
+    rate = declared(float, low=0.0, high=1.0, low_open=True)
+    assert rate.allowed() == "a finite number in (0, 1]"
+    assert declared(int, low=1).allowed() == "a whole number at least 1"
+    assert declared(float, high=2.5, high_open=True).allowed() == "a finite number less than 2.5"
