@@ -705,6 +705,15 @@ def test_resetting_the_world_puts_each_robot_on_its_own_start():
     assert b.occupant[1, 4] == 0 and b.occupant[3, 2] == 1 and b.occupant[5, 5] == -1
 
 
+def test_resetting_the_world_empties_every_gripper_and_sets_searching():
+    b = Bench(6, 6, robots=2)
+    b.sim.swarm.carrying[:] = 1
+    b.sim.swarm.mode[:] = rules.HOMING
+    rules.reset_world(b.sim, np.random.default_rng(3))
+    assert b.sim.swarm.carrying.tolist() == [0, 0]
+    assert b.sim.swarm.mode.tolist() == [rules.SEARCHING] * 2
+
+
 def test_policy_gauge_is_the_runs_mean_report_over_all_robots():
     b = Bench(4, 4, robots=3)
     b.sim.swarm.gauge[:] = [[10.0, 2.0], [6.0, 2.0], [0.0, 0.0]]
@@ -722,6 +731,7 @@ def test_metrics_are_found_by_name():
 def test_parameter_values_print_as_a_person_writes_them():
     from swarm_forage.model.params import _num
 
+    assert _num(2**62) == "4611686018427387904"  # a whole number stays exact, however large
     assert (_num(3), _num(2.0), _num(0.25), _num(1e20), _num(-7.5)) == (
         "3",
         "2",
