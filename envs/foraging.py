@@ -40,11 +40,10 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from gymnasium import spaces
 from pettingzoo import AECEnv
 
 from swarm_forage.envs import steps
-from swarm_forage.envs.task import EVENTS, Task
+from swarm_forage.envs.task import EVENTS, OnTask, Task
 from swarm_forage.errors import UsageError
 
 METADATA = {
@@ -73,7 +72,7 @@ def action_value(agent: str, action: Any) -> int:
     return int(action)
 
 
-class ForagingEnv(AECEnv):
+class ForagingEnv(OnTask, AECEnv):
     """The paper's foraging task, robot by robot (``foraging_v0.env()``).
 
     Keywords: ``observation`` (``"state"``: the paper's (x, z, G) as a ``MultiDiscrete``;
@@ -125,25 +124,6 @@ class ForagingEnv(AECEnv):
             *(task.sim, 0, 0, False, False, 0, task.handle, task.sight, task.seen.take()),
         )
         self._ready: tuple[int, np.ndarray] | None = None  # (robot, observation) made ahead
-
-    # --- the API's spaces -----------------------------------------------------------------
-
-    def observation_space(self, agent: str) -> spaces.Space:
-        return self.observation_spaces[agent]
-
-    def action_space(self, agent: str) -> spaces.Space:
-        return self.action_spaces[agent]
-
-    @property
-    def np_random(self) -> np.random.Generator:
-        """The one Generator every draw comes from (set by ``reset(seed=...)``)."""
-        if self.task.rng is None:
-            self.task.seed(None)
-        return self.task.rng
-
-    @np_random.setter
-    def np_random(self, rng: np.random.Generator) -> None:
-        self.task.use(rng)
 
     # --- the selected agent ---------------------------------------------------------------
 

@@ -19,16 +19,15 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from swarm_forage.envs import steps
 from swarm_forage.envs.foraging import METADATA, action_value
-from swarm_forage.envs.task import EVENTS, Task
+from swarm_forage.envs.task import EVENTS, OnTask, Task
 from swarm_forage.errors import UsageError
 
 
-class ForagingParallelEnv(ParallelEnv):
+class ForagingParallelEnv(OnTask, ParallelEnv):
     """The paper's foraging task, every robot's action per round at once.
 
     Takes the keywords of ``envs.foraging.ForagingEnv``.
@@ -70,23 +69,6 @@ class ForagingParallelEnv(ParallelEnv):
             self.task.sight,
             self.task.handle,
         )
-
-    def observation_space(self, agent: str) -> spaces.Space:
-        return self.observation_spaces[agent]
-
-    def action_space(self, agent: str) -> spaces.Space:
-        return self.action_spaces[agent]
-
-    @property
-    def np_random(self) -> np.random.Generator:
-        """The one Generator every draw comes from (set by ``reset(seed=...)``)."""
-        if self.task.rng is None:
-            self.task.seed(None)
-        return self.task.rng
-
-    @np_random.setter
-    def np_random(self, rng: np.random.Generator) -> None:
-        self.task.use(rng)
 
     def reset(
         self, seed: int | None = None, options: dict | None = None

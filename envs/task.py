@@ -270,3 +270,32 @@ def text_map(sim: Sim) -> str:
     carrying = [agent_name(i) for i in range(swarm.pos.shape[0]) if swarm.carrying[i]]
     rows.append(f"carrying a puck: {', '.join(carrying) if carrying else 'none'}")
     return "\n".join(rows) + "\n"
+
+
+class OnTask:
+    """What the AEC and parallel environments share: spaces by agent, and the Task's Generator.
+
+    Mixed in before the PettingZoo base class; the environment sets ``task``,
+    ``observation_spaces`` and ``action_spaces``.
+    """
+
+    task: Task
+    observation_spaces: dict[str, spaces.Space]
+    action_spaces: dict[str, spaces.Space]
+
+    def observation_space(self, agent: str) -> spaces.Space:
+        return self.observation_spaces[agent]
+
+    def action_space(self, agent: str) -> spaces.Space:
+        return self.action_spaces[agent]
+
+    @property
+    def np_random(self) -> np.random.Generator:
+        """The one Generator every draw comes from (set by ``reset(seed=...)``)."""
+        if self.task.rng is None:
+            self.task.seed(None)
+        return self.task.rng
+
+    @np_random.setter
+    def np_random(self, rng: np.random.Generator) -> None:
+        self.task.use(rng)
