@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from swarm_forage.agents.policies import PAPER_POLICIES
 from swarm_forage.experiments.score import load_reference, score
 from swarm_forage.experiments.sweeps import export_frame, sweep
 from swarm_forage.experiments.tables import summarise
@@ -37,16 +38,7 @@ RESULTS = ROOT / "results"
 DOCS = ROOT / "docs"
 FIGURES = DOCS / "figures"
 KNOBS = ("move_steps", "cell_mm", "repulsion_scope", "puck_placement", "global_t")
-LEARNERS = (
-    "greedy",
-    "epsilon-greedy",
-    "boltzmann",
-    "simulated-annealing",
-    "probability-matching",
-    "adaptive-pursuit",
-    "rmax",
-    "fifo-list",
-)
+LEARNERS = tuple(p for p in PAPER_POLICIES if p != "random")  # the eight Table I ranks
 HELD_OUT_SEED = 2014
 SENSITIVITY_SEED = 2015
 SENSITIVITY = {
