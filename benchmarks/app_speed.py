@@ -32,7 +32,8 @@ from pathlib import Path
 import numpy as np
 
 from swarm_forage.model.arena import Arena
-from swarm_forage.model.scenario import ForagingScenario, register_arena
+from swarm_forage.model.layout import register_arena
+from swarm_forage.model.scenario import ForagingScenario
 from swarm_forage.visualization.live import Painter
 from swarm_forage.visualization.overlays import overlay
 from swarm_forage.visualization.record import KernelDriver, Plan, record

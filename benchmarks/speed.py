@@ -28,7 +28,8 @@ from swarm_forage.experiments.protocol import warm_up
 from swarm_forage.model import ForagingModel
 from swarm_forage.model.arena import Arena
 from swarm_forage.model.kernel import simulate_set
-from swarm_forage.model.scenario import ForagingScenario, register_arena
+from swarm_forage.model.layout import register_arena
+from swarm_forage.model.scenario import ForagingScenario
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -31,9 +31,11 @@ from swarm_forage.agents.policies import get_policy
 from swarm_forage.envs.foraging import ForagingEnv
 from swarm_forage.envs.task import EVENT_CODES
 from swarm_forage.errors import UsageError
+from swarm_forage.model.declarations import SCENARIO_PARAMS
 from swarm_forage.model.kernel import engine, runs_frame
+from swarm_forage.model.layout import layout
 from swarm_forage.model.metrics import METRICS
-from swarm_forage.model.scenario import SCENARIO_PARAMS, ForagingScenario, layout
+from swarm_forage.model.scenario import ForagingScenario
 from swarm_forage.model.state import Move, Robot, Sight, allocate
 
 #: Scenario parameters that are the learner's own: the rest belong to the environment.

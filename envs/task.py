@@ -22,9 +22,10 @@ from swarm_forage.agents.policies import get_policy
 from swarm_forage.envs import steps
 from swarm_forage.errors import UsageError
 from swarm_forage.model.kernel import engine
+from swarm_forage.model.layout import layout
 from swarm_forage.model.metrics import METRICS
 from swarm_forage.model.rules import ACTIONS, COLLIDED, DEPOSITED, MOVED, PICKED
-from swarm_forage.model.scenario import PARAMETERS, ForagingScenario, layout
+from swarm_forage.model.scenario import PARAMETERS, ForagingScenario
 from swarm_forage.model.state import RUN, STARTED, Sim, allocate
 from swarm_forage.visualization.render import Renderer
 

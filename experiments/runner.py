@@ -15,8 +15,9 @@ from swarm_forage.experiments.output import CsvStream, check_room, prepare_out, 
 from swarm_forage.experiments.plugins import absolute, load_plugins
 from swarm_forage.experiments.protocol import SetTask, check_seed, row_sizes, stream_task
 from swarm_forage.experiments.tables import provenance
+from swarm_forage.model.layout import layout
 from swarm_forage.model.metrics import metric_names
-from swarm_forage.model.scenario import ForagingScenario, layout
+from swarm_forage.model.scenario import ForagingScenario
 from swarm_forage.paths import results_dir
 
 

@@ -35,9 +35,10 @@ from typing import Any
 from swarm_forage.errors import UsageError
 from swarm_forage.experiments.plugins import absolute, load_plugins
 from swarm_forage.experiments.protocol import SetTask, set_seeds
+from swarm_forage.model.layout import layout_digest
 from swarm_forage.model.metrics import SET_METRICS, metric_names
-from swarm_forage.model.scenario import PARAMETERS, ForagingScenario, coerce, layout_digest
-from swarm_forage.paths import shipped
+from swarm_forage.model.scenario import PARAMETERS, ForagingScenario, coerce
+from swarm_forage.paths import resolve
 
 DEFAULT_ROOT_SEED = 2013
 _SWEEP_KEYS = ("name", "seeds", "root_seed", "metrics", "plugins")
@@ -141,14 +142,7 @@ def spread(n: int) -> list[int]:
 
 def sweep_source(spec: Path | str) -> Any:
     """A sweep file by path, or by the name of one shipped in ``data/sweeps`` (no suffix)."""
-    path = Path(spec)
-    shipped_files = shipped("sweeps", ".toml")
-    if not path.exists() and str(spec) in shipped_files:
-        return shipped_files[str(spec)]
-    if not path.exists():
-        known = ", ".join(shipped_files)
-        raise SpecError(f"sweep file {spec} not found (shipped sweeps: {known}; or give a path)")
-    return path
+    return resolve("sweep", spec, SpecError)[0]
 
 
 def load_spec(path: Any) -> SweepSpec:

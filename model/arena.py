@@ -14,11 +14,10 @@ draws one. ``Arena.open_field`` builds large arenas in code (used to scale to 1,
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
-from swarm_forage.paths import shipped
+from swarm_forage.paths import read_text
 
 LEGEND = {
     "#": "obstacle",
@@ -106,19 +105,7 @@ class Arena:
     @classmethod
     def load(cls, spec: str) -> Arena:
         """A map by name (``default``, or any ``data/maps/NAME.txt``) or by file path."""
-        maps = shipped("maps", ".txt")
-        path = Path(spec)
-        if spec in maps and not path.exists():
-            source, name = maps[spec], spec
-        elif path.is_file():
-            source, name = path, str(path)
-        else:
-            known = ", ".join(maps)
-            raise ValueError(f"map {spec!r} not found (known maps: {known}; or give a file path)")
-        try:
-            text = source.read_text(encoding="utf-8")
-        except (OSError, UnicodeDecodeError) as err:
-            raise ValueError(f"map {spec!r} cannot be read: {err}") from None
+        text, name = read_text("map", spec)
         return cls.from_text(text, name=name)
 
     @classmethod

@@ -26,6 +26,7 @@ import pandas as pd
 from swarm_forage.agents.policies import Policy, get_policy
 from swarm_forage.model import rules
 from swarm_forage.model.jit import internal, prefetch, rule, specialise
+from swarm_forage.model.layout import layout
 from swarm_forage.model.metrics import METRICS, compose
 from swarm_forage.model.rules import (
     activation_order,
@@ -36,7 +37,7 @@ from swarm_forage.model.rules import (
     set_over,
     tick,
 )
-from swarm_forage.model.scenario import ForagingScenario, layout
+from swarm_forage.model.scenario import ForagingScenario
 from swarm_forage.model.state import (
     BEGUN,
     EVENT_COLUMNS,

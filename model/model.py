@@ -33,8 +33,9 @@ from swarm_forage.agents.khepera import Khepera
 from swarm_forage.agents.policies import get_policy
 from swarm_forage.model import rules
 from swarm_forage.model.kernel import LOG_ROWS, engine, events_frame
+from swarm_forage.model.layout import layout
 from swarm_forage.model.metrics import METRICS, metric_names
-from swarm_forage.model.scenario import ForagingScenario, layout
+from swarm_forage.model.scenario import ForagingScenario
 from swarm_forage.model.state import COLLISIONS, PUCKS_HOME, ROUND, RUN_STEP, SET_STEP, allocate
 
 

@@ -29,14 +29,13 @@ from __future__ import annotations
 import math
 import tomllib
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from swarm_forage.errors import UsageError
 from swarm_forage.model.arena import Arena
-from swarm_forage.paths import shipped
+from swarm_forage.paths import read_text
 
 _TOP = {"name", "description", "arena", "parameters"}
 _ARENA = {"size_mm", "home", "boxes", "pucks_mm", "starts_mm"}
@@ -150,19 +149,7 @@ def parse_world(data: dict[str, Any], name: str, source: str = "") -> World:
 
 def load_world(spec: str) -> World:
     """A world by name (any ``data/worlds/NAME.toml``) or by file path."""
-    worlds = shipped("worlds", ".toml")
-    path = Path(spec)
-    if spec in worlds and not path.exists():
-        source: Any = worlds[spec]
-    elif path.is_file():
-        source = path
-    else:
-        known = ", ".join(worlds)
-        raise WorldError(f"world {spec!r} not found (known worlds: {known}; or give a file path)")
-    try:
-        text = source.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as err:
-        raise WorldError(f"world {spec!r} cannot be read: {err}") from None
+    text, _ = read_text("world", spec, WorldError)
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:

@@ -8,7 +8,8 @@ import pytest
 from swarm_forage.agents.policies import get_policy
 from swarm_forage.model.arena import Arena
 from swarm_forage.model.kernel import engine
-from swarm_forage.model.scenario import ForagingScenario, Layout
+from swarm_forage.model.layout import Layout
+from swarm_forage.model.scenario import ForagingScenario
 from swarm_forage.model.state import Sim, allocate
 
 

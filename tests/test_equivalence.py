@@ -9,7 +9,8 @@ from swarm_forage.agents.policies import PAPER_POLICIES
 from swarm_forage.model.arena import Arena
 from swarm_forage.model.check import SETTINGS, check_policy, compare
 from swarm_forage.model.kernel import simulate_set
-from swarm_forage.model.scenario import ForagingScenario, register_arena
+from swarm_forage.model.layout import register_arena
+from swarm_forage.model.scenario import ForagingScenario
 
 
 @pytest.mark.parametrize("setting", SETTINGS, ids=list(SETTINGS))

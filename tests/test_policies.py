@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -306,3 +308,44 @@ def test_params_are_named_records_of_the_declared_values():
     assert (params.rmax_c, params.rmax_value, params.epsilon) == (3, 100.0, 0.3)
     assert type(params.rmax_c) is int
     assert FifoList.pack(ForagingScenario())._fields == ("n0", "n_min", "n_max")
+
+
+_CLASH = """
+import sys
+if sys.argv[1] == "scenario-first":
+    import swarm_forage.model.scenario
+from swarm_forage.agents.policies import Policy, register
+from swarm_forage.model.jit import rule
+from swarm_forage.model.params import Param
+
+@rule
+def choose(me, sight, params, t, rng):
+    return 0
+
+class Clash(Policy):
+    NAME = "clash"
+    PARAMS = (Param("alpha", float, 0.5, "a", "a policy's own alpha"),)
+    choose = staticmethod(choose)
+
+try:
+    register(Clash)
+except ValueError as err:
+    print("refused:", err)
+from swarm_forage.model.scenario import ForagingScenario
+print("alpha:", ForagingScenario().alpha)
+"""
+
+
+@pytest.mark.parametrize("order", ["registry-first", "scenario-first"])
+def test_a_policy_parameter_named_like_the_scenarios_is_refused_in_either_import_order(
+    order, tmp_path
+):
+    # a fresh interpreter: here the scenario is imported already, which hid the bug
+    script = tmp_path / "clash.py"  # a file, so that numba can cache the rule
+    script.write_text(_CLASH)
+    result = subprocess.run(
+        [sys.executable, str(script), order], capture_output=True, text=True, timeout=300
+    )
+    assert result.returncode == 0, result.stderr
+    assert "refused: policy 'clash': 'alpha' is a scenario parameter already" in result.stdout
+    assert "alpha: 0.1" in result.stdout  # the scenario's own default, not the policy's 0.5

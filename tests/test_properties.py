@@ -22,13 +22,10 @@ from swarm_forage.agents.policies import PAPER_POLICIES, get_policy
 from swarm_forage.model import ForagingModel
 from swarm_forage.model.arena import Arena, flood
 from swarm_forage.model.check import compare
+from swarm_forage.model.declarations import SCENARIO_PARAMS
+from swarm_forage.model.layout import register_arena
 from swarm_forage.model.params import Param
-from swarm_forage.model.scenario import (
-    PARAMETERS,
-    SCENARIO_PARAMS,
-    ForagingScenario,
-    register_arena,
-)
+from swarm_forage.model.scenario import PARAMETERS, ForagingScenario
 
 # what the world strategy decides itself (the rest is drawn from the declarations)
 WORLD = ("policy", "world", "map", "robots", "pucks", "puck_placement", "runs", "steps_per_run")
@@ -177,7 +174,7 @@ def test_both_drivers_agree_on_any_world(scenario, seed):
 
 @given(scenario=scenarios())
 def test_every_generated_world_is_accepted_and_counts_its_reachable_states(scenario):
-    from swarm_forage.model.scenario import layout
+    from swarm_forage.model.layout import layout
 
     where = layout(scenario)
     reach = flood(where.arena.obstacle, where.starts)

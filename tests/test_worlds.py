@@ -12,8 +12,9 @@ from swarm_forage.model.arena import Arena
 from swarm_forage.model.check import compare
 from swarm_forage.model.jit import rule
 from swarm_forage.model.kernel import simulate_set
+from swarm_forage.model.layout import layout
 from swarm_forage.model.params import Param
-from swarm_forage.model.scenario import ForagingScenario, layout
+from swarm_forage.model.scenario import ForagingScenario
 from swarm_forage.model.state import allocate
 from swarm_forage.model.world import load_world, rasterise
 

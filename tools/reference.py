@@ -13,9 +13,9 @@ import sys
 from pathlib import Path
 
 from swarm_forage.agents.policies import REGISTRY, declared_params
+from swarm_forage.model.declarations import SCENARIO_PARAMS
 from swarm_forage.model.metrics import METRICS
 from swarm_forage.model.params import table
-from swarm_forage.model.scenario import SCENARIO_PARAMS
 
 TARGET = Path(__file__).resolve().parent.parent / "docs" / "reference.md"
 

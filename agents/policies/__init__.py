@@ -11,6 +11,7 @@ import inspect
 from importlib import import_module
 
 from swarm_forage.agents.policies.base import CAPABILITIES, Policy
+from swarm_forage.model.declarations import RESERVED
 from swarm_forage.model.params import Param
 
 BUILTIN: tuple[str, ...] = (
@@ -26,8 +27,6 @@ BUILTIN: tuple[str, ...] = (
 )
 
 REGISTRY: dict[str, type[Policy]] = {}
-#: Names the scenario keeps for itself; set by ``model.scenario`` (no policy may declare them).
-RESERVED: set[str] = set()
 _RULES = {"choose": 5, "learn": 4, "start_set": 2, "start_run": 2}
 
 
