@@ -32,11 +32,12 @@ from pathlib import Path
 import numpy as np
 
 from swarm_forage.model.arena import Arena
+from swarm_forage.model.drivers import KernelDriver
 from swarm_forage.model.layout import register_arena
 from swarm_forage.model.scenario import ForagingScenario
 from swarm_forage.visualization.live import Painter
 from swarm_forage.visualization.overlays import overlay
-from swarm_forage.visualization.record import KernelDriver, Plan, record
+from swarm_forage.visualization.record import Plan, record
 from swarm_forage.visualization.render import Renderer
 from swarm_forage.visualization.scene import View
 from swarm_forage.visualization.session import AppModel

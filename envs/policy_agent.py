@@ -32,11 +32,11 @@ from swarm_forage.envs.foraging import ForagingEnv
 from swarm_forage.envs.task import EVENT_CODES
 from swarm_forage.errors import UsageError
 from swarm_forage.model.declarations import SCENARIO_PARAMS
-from swarm_forage.model.kernel import engine, runs_frame
-from swarm_forage.model.layout import layout
+from swarm_forage.model.frames import runs_frame
 from swarm_forage.model.metrics import METRICS
 from swarm_forage.model.scenario import ForagingScenario
-from swarm_forage.model.state import Move, Robot, Sight, allocate
+from swarm_forage.model.setup import set_up
+from swarm_forage.model.state import Move, Robot, Sight
 
 #: Scenario parameters that are the learner's own: the rest belong to the environment.
 LEARNER_PARAMS = ("alpha", "gamma", "global_t")
@@ -65,10 +65,9 @@ class PolicyAgent:
             raise UsageError(str(err)) from None
         self.agent = agent
         self.index = raw.possible_agents.index(agent)
-        self.policy = cls
-        self.engine = engine(cls)
-        self.params = cls.pack(self.scenario)
-        own = allocate(self.scenario, layout(self.scenario), cls)
+        opened = set_up(self.scenario)
+        self.policy, self.engine, self.params = opened.policy, opened.engine, opened.params
+        own = opened.sim
         self.physics, self.protocol = own.physics, own.protocol
         self.q = own.swarm.q[self.index]
         self.table = own.swarm.table[self.index]

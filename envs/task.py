@@ -18,15 +18,13 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import seeding
 
-from swarm_forage.agents.policies import get_policy
 from swarm_forage.envs import steps
 from swarm_forage.errors import UsageError
-from swarm_forage.model.kernel import engine
-from swarm_forage.model.layout import layout
 from swarm_forage.model.metrics import METRICS
 from swarm_forage.model.rules import ACTIONS, COLLIDED, DEPOSITED, MOVED, PICKED
 from swarm_forage.model.scenario import PARAMETERS, ForagingScenario
-from swarm_forage.model.state import RUN, STARTED, Sim, allocate
+from swarm_forage.model.setup import set_up
+from swarm_forage.model.state import RUN, STARTED, Sim
 from swarm_forage.visualization.render import Renderer
 
 OBSERVATIONS = ("state", "local")
@@ -116,12 +114,13 @@ class Task:
         self.scenario = scenario_for(params, repulsion, max_cycles)
         self.observation = observation
         self.view = int(view)
-        self.layout = layout(self.scenario)
+        opened = set_up(self.scenario)
+        self.layout, self.engine = opened.where, opened.engine
         self.robots = int(self.scenario.robots)
         self.agents = tuple(agent_name(i) for i in range(self.robots))
         arena = self.layout.arena
         self.width, self.height = arena.width, arena.height
-        self.sim: Sim = self._allocate()
+        self.sim: Sim = opened.sim
         self.renderer: Renderer | None = None
         self.rng: np.random.Generator | None = None
         self.handle = (0, 0, 0, 0, 0)
@@ -143,9 +142,6 @@ class Task:
         views = np.zeros((self.robots, len(steps.VIEW_CHANNELS), view, view), np.float32)
         self._view = steps.direct(steps.local_view, sim, 0, views[0])
         self._views = steps.direct(steps.local_views, sim, views)
-
-    def _allocate(self) -> Sim:
-        return allocate(self.scenario, self.layout, get_policy(self.scenario.policy))
 
     # --- spaces ---------------------------------------------------------------------------
 
@@ -170,7 +166,7 @@ class Task:
                 raise UsageError(f"seed must be a whole number >= 0, not {seed!r}")
             seed = int(seed)
         self.use(seeding.np_random(seed)[0])
-        self.sim = self._allocate()
+        self.sim = set_up(self.scenario, where=self.layout).sim
         self.sets += 1
 
     def use(self, rng: np.random.Generator) -> None:
@@ -195,8 +191,7 @@ class Task:
     def close_run(self) -> dict[str, float | int]:
         """The run's metrics (``model.metrics``, as ``ForagingModel.runs_frame`` has them)."""
         row = np.zeros(len(METRICS))
-        # close_run is the same rule for every policy: any engine's will do
-        engine(self.scenario.policy).close_run(self.sim, row)
+        self.engine.close_run(self.sim, row)
         return {
             m.name: int(v) if m.integer else float(v)
             for m, v in zip(METRICS, row.tolist(), strict=True)

@@ -16,11 +16,12 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from swarm_forage.model.kernel import CHUNK_RUNS, KernelSet, events_frame
+from swarm_forage.model.frames import events_frame
+from swarm_forage.model.kernel import CHUNK_RUNS, KernelSet, output
 from swarm_forage.model.metrics import metric_names
 from swarm_forage.model.rules import MODES, set_over
 from swarm_forage.model.scenario import ForagingScenario
-from swarm_forage.model.state import EVENT_COLUMNS, Output
+from swarm_forage.model.state import EVENT_COLUMNS
 
 TRACE_ROUNDS = 4096  # rounds sampled per kernel call: the trace buffer's length
 
@@ -48,13 +49,7 @@ def observe_set(
     kernel = KernelSet(scenario, seed, events=events is not None)
     sim = kernel.sim
     width, height = sim.world.obstacle.shape
-    out = Output(
-        metrics=np.zeros((min(scenario.runs, CHUNK_RUNS), len(metric_names()))),
-        trace=np.zeros((TRACE_ROUNDS, scenario.robots, 4), dtype=np.int64),
-        trace_every=1,
-        samples=np.zeros(1, dtype=np.int64),
-        rounds=np.zeros(1, dtype=np.int64),
-    )
+    out = output(scenario.robots, min(scenario.runs, CHUNK_RUNS), TRACE_ROUNDS, 1, 0)
     steps = metric_names().index("steps")
     visits = np.zeros(len(MODES) * width * height, dtype=np.int64)
     runs = total = 0
@@ -62,7 +57,7 @@ def observe_set(
     while not set_over(sim.floor.clock, sim.protocol):
         out.samples[0] = 0
         out.rounds[0] = TRACE_ROUNDS
-        rows = kernel.engine.advance(sim, kernel.params, out, kernel.rng)
+        rows = kernel.advance(sim, kernel.params, out, kernel.rng)
         trace = out.trace[: out.samples[0]]
         cells = (trace[..., 3] * width + trace[..., 0]) * height + trace[..., 1]
         visits += np.bincount(cells.ravel(), minlength=visits.size)

@@ -23,9 +23,8 @@ import pandas as pd
 from swarm_forage.errors import UsageError
 from swarm_forage.experiments.plugins import load_plugins
 from swarm_forage.experiments.tables import tidy_runs
+from swarm_forage.model.drivers import open_set
 from swarm_forage.model.scenario import ForagingScenario
-
-ENGINES = ("kernel", "mesa")
 
 
 @dataclass(frozen=True)
@@ -74,24 +73,7 @@ def run_task(task: SetTask) -> pd.DataFrame:
 
 def _run_chunks(scenario: ForagingScenario, seed: int, engine: str) -> Iterator[pd.DataFrame]:
     """A set's table of runs (``run`` and every metric), a chunk at a time, on either engine."""
-    from swarm_forage.model.kernel import CHUNK_RUNS, KernelSet
-
-    if engine == "kernel":
-        for runs, _ in KernelSet(scenario, seed).chunks():
-            yield runs
-    elif engine == "mesa":
-        from swarm_forage.model.model import ForagingModel
-
-        model = ForagingModel(scenario=scenario, collect_steps=False)
-        table = model.datacollector.tables["runs"]
-        while model.running:
-            model.finish_run()
-            if len(table["run"]) >= CHUNK_RUNS or not model.running:
-                yield model.runs_frame()
-                for column in table.values():  # the rows are out: the model holds none
-                    column.clear()
-    else:
-        raise ValueError(f"unknown engine {engine!r} (known: {', '.join(ENGINES)})")
+    yield from open_set(scenario, seed, engine).chunks()
 
 
 def row_sizes(task: SetTask) -> tuple[int, int]:

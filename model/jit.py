@@ -4,9 +4,9 @@ Every rule is compiled once and the compiled code is what *both* drivers run: th
 the compiled rules one robot at a time, the batch kernel calls them in a loop. numba's on-disk
 cache checks only the file a function lives in, so a cached caller could keep running an old
 version of a rule edited in another file. We therefore name every cached function after a digest
-of the compiled sources (``COMPILED``: the rulebook, the records, the metrics, the kernel and the
-policies): change any of them and every cached entry is rebuilt. Nothing else is in the digest,
-so editing the CLI, the scenario or the app recompiles nothing.
+of the compiled sources (``COMPILED``: the rulebook, the records, the metrics, the engine, the
+kernel and the policies): change any of them and every cached entry is rebuilt. Nothing else is
+in the digest, so editing the CLI, the scenario or the app recompiles nothing.
 
 Where the cache lives: numba's own choice (``__pycache__`` beside the sources) when that folder
 can be written, ``$NUMBA_CACHE_DIR`` when set, else the user's cache directory
@@ -39,6 +39,7 @@ COMPILED = (
     "model/state.py",
     "model/rules.py",
     "model/metrics.py",
+    "model/engine.py",
     "model/kernel.py",
     "agents/policies/*.py",
 )
@@ -224,7 +225,7 @@ def internal(fn: Any) -> numba.core.dispatcher.Dispatcher:
     record of two dozen arrays from Python objects) costing most of a second to compile, per
     rule and policy. The drivers' compiled loops call these twins instead. They must never be
     called from Python (there is no wrapper to call), so they are never exposed by name: only
-    ``model.kernel.engine`` binds them into its templates.
+    ``model.engine.engine`` binds them into its templates.
     """
     key = getattr(fn, "py_func", fn)
     if key not in _INTERNAL:

@@ -3,7 +3,7 @@
 A ``Metric`` is a name, a compiled rule ``rule(sim) -> float`` that measures it on a set's state
 (``model.state.Sim``) at the end of a run, and how to show and summarise it. ``METRICS`` lists
 them in column order. Both drivers write them through ``close_run`` (composed from the list by
-``model.kernel.engine``), and everything downstream reads this list: the Mesa DataCollector, the
+``model.engine.engine``), and everything downstream reads this list: the Mesa DataCollector, the
 result tables and CSV columns, the sweep store's columns, the app's charts, the figures and the
 ``forage`` command. To add a metric: declare it here (or ``register_metric`` from your own code)
 with its rule. Nothing else changes.
@@ -263,7 +263,7 @@ def table_metrics() -> tuple[str, ...]:
     return tuple(m.name for m in METRICS if m.table)
 
 
-# --- writing a run's row: a chain of the metrics' rules, composed by model.kernel.engine ------
+# --- writing a run's row: a chain of the metrics' rules, composed by model.engine.engine ------
 
 
 def write_metric(sim, row, k):

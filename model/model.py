@@ -22,6 +22,7 @@ next run. The set's state is the ``Sim`` record the compiled kernel uses too
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import mesa
@@ -30,13 +31,12 @@ import pandas as pd
 from mesa.discrete_space import OrthogonalVonNeumannGrid
 
 from swarm_forage.agents.khepera import Khepera
-from swarm_forage.agents.policies import get_policy
 from swarm_forage.model import rules
-from swarm_forage.model.kernel import LOG_ROWS, engine, events_frame
-from swarm_forage.model.layout import layout
+from swarm_forage.model.frames import events_frame
 from swarm_forage.model.metrics import METRICS, metric_names
 from swarm_forage.model.scenario import ForagingScenario
-from swarm_forage.model.state import COLLISIONS, PUCKS_HOME, ROUND, RUN_STEP, SET_STEP, allocate
+from swarm_forage.model.setup import set_up
+from swarm_forage.model.state import COLLISIONS, PUCKS_HOME, ROUND, RUN_STEP, SET_STEP
 
 
 class ForagingModel(mesa.Model):
@@ -62,13 +62,11 @@ class ForagingModel(mesa.Model):
         elif params:
             raise ValueError("give either a scenario or parameters, not both")
         super().__init__(scenario=scenario)
-        self.where = layout(scenario)
-        self.arena = self.where.arena
-        self.policy = get_policy(scenario.policy)
-        self.engine = engine(self.policy)
-        self.params = self.policy.pack(scenario)
+        opened = set_up(scenario, events=events)
+        self.where, self.arena = opened.where, opened.where.arena
+        self.policy, self.engine, self.params = opened.policy, opened.engine, opened.params
         self.collect_steps = collect_steps
-        sim = allocate(scenario, self.where, self.policy, LOG_ROWS if events else 0)
+        sim = opened.sim
         self._events: list[pd.DataFrame] = []
 
         # The grid's property layers hold the arrays the rules read and write.
@@ -122,7 +120,12 @@ class ForagingModel(mesa.Model):
         for robot in self.robots:
             robot.start_run()
 
+    #: called as a run ends, before its row is recorded and the next run resets the arena
+    on_run_end: Callable[[], None] | None = None
+
     def _end_run(self) -> None:
+        if self.on_run_end is not None:
+            self.on_run_end()
         row = np.zeros(len(METRICS))
         self.engine.close_run(self.sim, row)
         values = {}

@@ -15,7 +15,7 @@ A robot's step has three phases, each written once:
 ``learn``   Q-learning (eq. 15), then the policy's own bookkeeping.
 
 ``choose``, ``decide``, ``learn`` and ``robot_step`` (all three phases in a row) are templates
-compiled once per policy by ``model.kernel.engine``, which binds ``policy_choose`` and
+compiled once per policy by ``model.engine.engine``, which binds ``policy_choose`` and
 ``policy_learn``. The RL environments (``swarm_forage.envs``) call the same phases one at a time.
 """
 
@@ -553,8 +553,8 @@ def robot_step(sim, i, params, rng):
     return move
 
 
-def _unbound(*args):  # pragma: no cover - replaced by model.kernel.engine
-    raise NotImplementedError("bound per policy by swarm_forage.model.kernel.engine")
+def _unbound(*args):  # pragma: no cover - replaced by model.engine.engine
+    raise NotImplementedError("bound per policy by swarm_forage.model.engine.engine")
 
 
 # Bound per policy by ``engine``; the names exist here so that the module reads (and lints) whole.

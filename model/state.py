@@ -1,9 +1,9 @@
-"""The named records the compiled rules pass around, and ``allocate``, which builds them.
+"""The named records the compiled rules pass around (``model.setup.allocate`` builds them).
 
 A set's whole state is one ``Sim``: the ``world`` (where things are; fixed for the set), the
 ``physics`` and ``protocol`` constants, the ``floor`` (what changes during a run, plus the
 set's clock), the ``swarm`` (every robot's position, gripper, mode, Q-table and policy state)
-and the event ``log``. Both drivers build it with ``allocate`` and hand it to the same rules:
+and the event ``log``. Every driver builds it with ``model.setup`` and hands it to the same rules:
 ``ForagingModel`` one robot at a time, ``model.kernel`` for whole sets. Everything a rule
 changes lives in an array of these records, so a set can stop and resume at any step.
 
@@ -14,12 +14,9 @@ Inside a rule, ``Grid`` is the cells a move is resolved against, ``Robot`` one r
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
-
-if TYPE_CHECKING:
-    from swarm_forage.agents.policies.base import Policy
 
 # floor.clock slots
 RUN = 0  # runs finished in this set (the current run's 0-based index)
@@ -189,69 +186,3 @@ class Output(NamedTuple):
     trace_every: int  # sample every so many rounds of the set (0: never)
     samples: np.ndarray  # int64 [1]: trace rows filled so far
     rounds: np.ndarray  # int64 [1]: rounds this call may still take (-1: no limit)
-
-
-def allocate(scenario: Any, layout: Any, policy: type[Policy], events: int = 0) -> Sim:
-    """A set's state at its start, for ``scenario`` on ``layout`` with ``policy``.
-
-    Both drivers call this. ``events`` is the log's capacity (0: no event log). The policy's
-    ``start_set`` and the first run's reset are the drivers' (``kernel.Engine``), not this.
-    """
-    arena = layout.arena
-    shape = (arena.width, arena.height)
-    n = scenario.robots
-    world = World(
-        obstacle=arena.obstacle,
-        home=arena.home,
-        reachable=layout.reachable,
-        puck_cells=layout.puck_cells,
-        floor_cells=layout.floor_cells,
-        starts=layout.starts,
-        n_pucks=int(layout.n_pucks),
-        n_states=int(layout.n_states),
-        n_cells=int(layout.n_cells),
-    )
-    reach = scenario.repulsion_mm / scenario.cell_mm
-    # No two cells are further apart than the arena's diagonal: a longer reach repels the same
-    # robots, and a squared reach held as a 64-bit integer by the rule must not overflow.
-    reach2 = min(reach * reach, float(arena.width**2 + arena.height**2))
-    physics = Physics(
-        alpha=float(scenario.alpha),
-        gamma=float(scenario.gamma),
-        repulsion_r2=reach2,
-        repulsion_searching_only=getattr(scenario, "repulsion_scope", "all") == "searching",
-        reward_pickup=float(scenario.reward_pickup),
-        reward_deposit=float(scenario.reward_deposit),
-        penalty_collision=float(scenario.penalty_collision),
-        penalty_carry=float(scenario.penalty_carry),
-        penalty_home=float(scenario.penalty_home),
-    )
-    protocol = Protocol(
-        runs=int(scenario.runs),
-        steps_per_run=int(scenario.steps_per_run),
-        move_steps=int(getattr(scenario, "move_steps", 1)),
-        global_t=bool(scenario.global_t),
-    )
-    floor = Floor(
-        puck=np.zeros(shape, dtype=np.bool_),
-        occupant=np.full(shape, -1, dtype=np.int64),
-        visited=np.zeros((*shape, 2), dtype=np.bool_),
-        seen=np.zeros((*shape, 2), dtype=np.bool_),
-        tally=np.zeros(TALLY_SLOTS, dtype=np.int64),
-        reward=np.zeros(1, dtype=np.float64),
-        clock=np.zeros(CLOCK_SLOTS, dtype=np.int64),
-        pool=np.zeros(len(layout.floor_cells), dtype=np.int64),
-    )
-    table, memory = policy.new_state(scenario, *shape, robots=n)
-    swarm = Swarm(
-        pos=np.zeros((n, 2), dtype=np.int64),
-        carrying=np.zeros(n, dtype=np.int64),
-        mode=np.zeros(n, dtype=np.int64),
-        order=np.arange(n, dtype=np.int64),
-        q=np.zeros((n, *shape, 2, 4), dtype=np.float64),
-        table=table,
-        memory=memory,
-        gauge=np.zeros((n, 2), dtype=np.float64),
-    )
-    log = Log(np.zeros((events, len(EVENT_COLUMNS)), dtype=np.int64), np.zeros(1, np.int64))
-    return Sim(world, physics, protocol, floor, swarm, log)

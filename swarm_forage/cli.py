@@ -13,8 +13,9 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
+from swarm_forage.model.drivers import ENGINES
+
 EXIT_USAGE = 2
-ENGINES = ("kernel", "mesa")
 
 
 class _Parser(argparse.ArgumentParser):

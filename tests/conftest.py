@@ -5,12 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from swarm_forage.agents.policies import get_policy
 from swarm_forage.model.arena import Arena
-from swarm_forage.model.kernel import engine
 from swarm_forage.model.layout import Layout
 from swarm_forage.model.scenario import ForagingScenario
-from swarm_forage.model.state import Sim, allocate
+from swarm_forage.model.setup import set_up
+from swarm_forage.model.state import Sim
 
 
 class Bench:
@@ -30,9 +29,6 @@ class Bench:
         **params,
     ) -> None:
         self.scenario = ForagingScenario(policy=policy, robots=robots, **params)
-        self.policy = get_policy(policy)
-        self.engine = engine(self.policy)
-        self.params = self.policy.pack(self.scenario)
         shape = (width, height)
         arena = Arena(
             "bench",
@@ -44,7 +40,9 @@ class Bench:
         floor_cells = np.argwhere(np.ones(shape, bool)).astype(np.int64)
         starts = np.zeros((robots, 2), dtype=np.int64)
         layout = Layout(arena, starts, np.zeros((0, 2), np.int64), floor_cells, 1)
-        self.sim: Sim = allocate(self.scenario, layout, self.policy, events)
+        opened = set_up(self.scenario, events=events > 0, log_rows=events, where=layout)
+        self.policy, self.engine, self.params = opened.policy, opened.engine, opened.params
+        self.sim: Sim = opened.sim
         self.engine.start_set(self.sim, self.params)
         self.sim.floor.occupant[:] = -1
         self.obstacle, self.home = self.sim.world.obstacle, self.sim.world.home

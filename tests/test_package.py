@@ -161,7 +161,7 @@ def test_a_read_only_install_caches_compiled_code_per_user(wheel: Path, tmp_path
         "import swarm_forage.model.jit as jit\n"
         "run = KernelSet(ForagingScenario(policy='greedy', runs=2, steps_per_run=200), 1)\n"
         "rows = sum(len(r) for r, _ in run.chunks())\n"
-        "stats = run.engine.advance.stats\n"
+        "stats = run.advance.stats\n"
         "print(jit.cache_dir(), rows, sum(stats.cache_hits.values()),"
         " sum(stats.cache_misses.values()))\n"
     )

@@ -6,16 +6,15 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from swarm_forage.agents.policies import Policy, get_policy, register, unregister
+from swarm_forage.agents.policies import Policy, register, unregister
 from swarm_forage.cli import main
 from swarm_forage.model.arena import Arena
 from swarm_forage.model.check import compare
 from swarm_forage.model.jit import rule
 from swarm_forage.model.kernel import simulate_set
-from swarm_forage.model.layout import layout
 from swarm_forage.model.params import Param
 from swarm_forage.model.scenario import ForagingScenario
-from swarm_forage.model.state import allocate
+from swarm_forage.model.setup import set_up
 from swarm_forage.model.world import load_world, rasterise
 
 
@@ -62,7 +61,7 @@ def test_rasterising_finer_keeps_everything_in_place(cell):
 @pytest.mark.parametrize(("cell", "reach2"), [(100, 9.0), (50, 36.0), (40, 56.25)])
 def test_repulsion_stays_300_mm_at_any_cell_size(cell, reach2):
     scenario = ForagingScenario(cell_mm=cell)
-    sim = allocate(scenario, layout(scenario), get_policy(scenario.policy))
+    sim = set_up(scenario).sim
     assert sim.physics.repulsion_r2 == pytest.approx(reach2)
 
 

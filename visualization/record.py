@@ -23,11 +23,8 @@ import numpy as np
 
 from swarm_forage.agents.policies import get_policy
 from swarm_forage.errors import UsageError
-from swarm_forage.model.kernel import KernelSet
-from swarm_forage.model.metrics import metric_names
-from swarm_forage.model.model import ForagingModel
+from swarm_forage.model.drivers import ENGINES, MesaDriver, open_set
 from swarm_forage.model.scenario import ForagingScenario
-from swarm_forage.model.state import RUN, Output
 from swarm_forage.visualization import picture
 from swarm_forage.visualization.overlays import ROBOT_OVERLAYS, check_overlay
 from swarm_forage.visualization.scene import Scene, View, card_lines, read
@@ -35,7 +32,6 @@ from swarm_forage.visualization.scene import Scene, View, card_lines, read
 #: file extension -> what is written
 VIDEO_FORMATS = {".mp4": "MP4 (H.264, imageio-ffmpeg)", ".gif": "GIF (Pillow)"}
 LAYOUTS = ("sequence", "side-by-side")
-ENGINES = ("kernel", "mesa")
 GIF_BYTES = 1 << 30  # Pillow writes a GIF's frames at the end: refuse to hold more than this
 
 
@@ -128,102 +124,14 @@ def check_output(path: Path) -> str:
     return fmt
 
 
-# --- driving a set: the kernel or the Mesa model ------------------------------------------------
-
-
-class KernelDriver:
-    """A set on the compiled kernel, stopped and resumed at whole rounds."""
-
-    def __init__(self, scenario: ForagingScenario, seed: int) -> None:
-        self.set = KernelSet(scenario, seed)
-        self.sim, self.engine = self.set.sim, self.set.engine
-        self._robots = scenario.robots
-
-    def _advance(self, rounds: int) -> int:
-        out = Output(
-            metrics=np.zeros((1, len(metric_names()))),
-            trace=np.zeros((0, self._robots, 4), dtype=np.int64),
-            trace_every=0,
-            samples=np.zeros(1, dtype=np.int64),
-            rounds=np.full(1, rounds, dtype=np.int64),
-        )
-        return int(self.engine.advance(self.sim, self.set.params, out, self.set.rng))
-
-    @property
-    def runs_done(self) -> int:
-        return int(self.sim.floor.clock[RUN])
-
-    def finish_run(self) -> None:
-        """Compute the current run to its end, no frames."""
-        self._advance(-1)
-
-    def begin(self) -> None:
-        """Set up the next run (its first frame is the state now)."""
-        self._advance(0)
-
-    def play(self, rounds: int) -> bool:
-        """Up to ``rounds`` rounds of the run; True when the run ended (the state is its end)."""
-        return self._advance(rounds) == 1
-
-
-class _EndAware(ForagingModel):
-    """The Mesa model, telling when a run ends before its end-of-run event resets the arena
-    (which happens within the same step)."""
-
-    at_end: Callable[[], None] | None = None
-
-    def _end_run(self) -> None:
-        if self.at_end is not None:
-            self.at_end()
-        super()._end_run()
-
-
-class MesaDriver:
-    """A set on the Mesa model, stepped round by round."""
-
-    def __init__(self, scenario: ForagingScenario, seed: int) -> None:
-        params = scenario.params()
-        self.model = _EndAware(scenario=ForagingScenario(rng=seed, **params), collect_steps=False)
-        self.sim, self.engine = self.model.sim, self.model.engine
-        self.model.at_end = self._ended
-        self._ended_flag = False
-        self._last: np.ndarray | None = None
-        self.draw: Callable[[], np.ndarray] | None = None
-
-    def _ended(self) -> None:
-        self._ended_flag = True
-        if self.draw is not None:
-            self._last = self.draw()
-
-    @property
-    def runs_done(self) -> int:
-        return int(self.sim.floor.clock[RUN])
-
-    def finish_run(self) -> None:
-        self.model.finish_run()
-
-    def begin(self) -> None:
-        """Mesa starts each run as the previous one ends: nothing to do."""
-
-    def play(self, rounds: int) -> bool:
-        self._ended_flag = False
-        for _ in range(rounds):
-            self.model.step()
-            if self._ended_flag:
-                return True
-        return False
-
-    def final_frame(self) -> np.ndarray | None:
-        return self._last
-
-
 class Panel:
     """One set seen through the renderer: its driver, scene and run card."""
 
     def __init__(self, scenario: ForagingScenario, seed: int, plan: Plan) -> None:
-        self.driver = (
-            KernelDriver(scenario, seed) if plan.engine == "kernel" else MesaDriver(scenario, seed)
-        )
+        self.driver = open_set(scenario, seed, plan.engine)
+        self.driver.at_end = self._at_end
+        self._drawing = True  # draw a run's end (not while skipping runs)
+        self._last: np.ndarray | None = None
         self.scene = Scene(self.driver.sim, self.driver.engine, plan.cell)
         self.view = plan.view
         self.title = f"{scenario.policy} · seed {seed}"
@@ -236,16 +144,17 @@ class Panel:
         lines = card_lines(self.title, read(sim, self.scene.engine))
         return self.scene.picture(sim, self.view, lines)
 
+    def _at_end(self) -> None:
+        if self._drawing:
+            self._last = self.picture()
+
     def skip_to(self, run: int, progress: Callable[[int], None]) -> None:
         """Compute runs until ``run`` is next, without frames."""
-        mesa = isinstance(self.driver, MesaDriver)
-        if mesa:
-            self.driver.draw = None  # no frame for the end of a skipped run
+        self._drawing = False  # no frame for the end of a skipped run
         while self.driver.runs_done < run - 1:
             self.driver.finish_run()
             progress(1)
-        if mesa:
-            self.driver.draw = self.picture
+        self._drawing = True
         self.driver.begin()
         self.done = False
 
@@ -258,7 +167,7 @@ class Panel:
         if not self.done:
             return self.picture()
         # the kernel stops at the run's end; Mesa drew it just before resetting the arena
-        final = self.driver.final_frame() if isinstance(self.driver, MesaDriver) else None
+        final = self._last if isinstance(self.driver, MesaDriver) else None
         self._final = final if final is not None else self.picture()
         return self._final
 

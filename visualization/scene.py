@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from swarm_forage.model.kernel import Engine
+from swarm_forage.model.engine import Engine
 from swarm_forage.model.metrics import metric_names
 from swarm_forage.model.state import RUN, STARTED
 from swarm_forage.visualization import picture
