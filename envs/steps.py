@@ -137,7 +137,7 @@ def select(sim, k, handle, sight):
     i = order[k]
     forced = repulsion(sim, i, rng)
     seen = sense(
-        cells(sim.world, sim.floor), sim.swarm.pos[i, 0], sim.swarm.pos[i, 1], sim.swarm.carrying[i]
+        cells(sim.site, sim.floor), sim.swarm.pos[i, 0], sim.swarm.pos[i, 1], sim.swarm.carrying[i]
     )
     for a in range(4):
         sight[a, 0] = seen.x[a]
@@ -158,8 +158,8 @@ def take(sim, i, a, forced, last):
     won = False
     if last:
         tick(sim.floor.clock, sim.protocol)
-        over = run_over(sim.floor.tally, sim.floor.clock, sim.world.n_pucks, sim.protocol)
-        won = all_home(sim.floor.tally, sim.world.n_pucks)
+        over = run_over(sim.floor.tally, sim.floor.clock, sim.site.n_pucks, sim.protocol)
+        won = all_home(sim.floor.tally, sim.site.n_pucks)
     return move.r, move.event, over, won, move.nx, move.nz, move.ng
 
 
@@ -212,7 +212,7 @@ def local_view(sim, i, out):
     The robot is at the centre; row 0 is north, column 0 west, as the rendered arena. Outside
     the arena counts as wall; ``robots`` marks the others; ``carrying`` is G everywhere.
     """
-    grid = cells(sim.world, sim.floor)
+    grid = cells(sim.site, sim.floor)
     width, height = grid.obstacle.shape
     k = out.shape[1]
     r = k // 2

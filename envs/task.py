@@ -254,11 +254,11 @@ def text_map(sim: Sim) -> str:
     Robots show as their numbers (0-9, then a-z, then ``R``); the robots carrying a puck are
     listed under the map.
     """
-    world, floor, swarm = sim.world, sim.floor, sim.swarm
-    grid = np.full(world.obstacle.shape, ".", dtype="<U1")
-    grid[world.home] = "H"
+    site, floor, swarm = sim.site, sim.floor, sim.swarm
+    grid = np.full(site.obstacle.shape, ".", dtype="<U1")
+    grid[site.home] = "H"
     grid[floor.puck] = "P"
-    grid[world.obstacle] = "#"
+    grid[site.obstacle] = "#"
     marks = "0123456789abcdefghijklmnopqrstuvwxyz"
     for i in range(swarm.pos.shape[0]):
         grid[swarm.pos[i, 0], swarm.pos[i, 1]] = marks[i] if i < len(marks) else "R"

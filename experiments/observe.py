@@ -48,7 +48,7 @@ def observe_set(
     ``events``, hand it the event log a chunk at a time (``model.state.EVENT_COLUMNS``)."""
     kernel = KernelSet(scenario, seed, events=events is not None)
     sim = kernel.sim
-    width, height = sim.world.obstacle.shape
+    width, height = sim.site.obstacle.shape
     out = output(scenario.robots, min(scenario.runs, CHUNK_RUNS), TRACE_ROUNDS, 1, 0)
     steps = metric_names().index("steps")
     visits = np.zeros(len(MODES) * width * height, dtype=np.int64)
@@ -75,7 +75,7 @@ def observe_set(
         steps=total,
         visits=visits.reshape(len(MODES), width, height),
         q=sim.swarm.q.copy(),
-        obstacle=np.asarray(sim.world.obstacle).copy(),
-        home=np.asarray(sim.world.home).copy(),
-        puck_cells=np.asarray(sim.world.puck_cells).copy(),
+        obstacle=np.asarray(sim.site.obstacle).copy(),
+        home=np.asarray(sim.site.home).copy(),
+        puck_cells=np.asarray(sim.site.puck_cells).copy(),
     )

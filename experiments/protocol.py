@@ -23,6 +23,7 @@ import pandas as pd
 from swarm_forage.errors import UsageError
 from swarm_forage.experiments.plugins import load_plugins
 from swarm_forage.experiments.tables import tidy_runs
+from swarm_forage.model.declarations import MAX_SEED
 from swarm_forage.model.drivers import open_set
 from swarm_forage.model.scenario import ForagingScenario
 
@@ -103,9 +104,6 @@ def row_sizes(task: SetTask) -> tuple[int, int]:
     )
     line = len(row.to_csv(index=False, header=False).encode())
     return line, int(row.memory_usage(index=False, deep=False).sum())
-
-
-MAX_SEED = 2**63 - 1  # seeds are stored as 64-bit integers (CSV, SQLite)
 
 
 def check_seed(seed: int, flag: str = "--seed") -> int:

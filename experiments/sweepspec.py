@@ -35,16 +35,15 @@ from typing import Any
 from swarm_forage.errors import UsageError
 from swarm_forage.experiments.plugins import absolute, load_plugins
 from swarm_forage.experiments.protocol import SetTask, set_seeds
+from swarm_forage.model.declarations import DEFAULT_ROOT_SEED, MAX_SEED
 from swarm_forage.model.layout import layout_digest
 from swarm_forage.model.metrics import SET_METRICS, metric_names
 from swarm_forage.model.scenario import PARAMETERS, ForagingScenario, coerce
 from swarm_forage.paths import resolve
 
-DEFAULT_ROOT_SEED = 2013
 _SWEEP_KEYS = ("name", "seeds", "root_seed", "metrics", "plugins")
 _RANGE_KEYS = {"start", "stop", "step"}
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
-_MAX_SEED = 2**63 - 1
 
 
 class SpecError(UsageError):
@@ -224,7 +223,7 @@ def _seeds(sweep: dict[str, Any]) -> tuple[tuple[int, ...], int | None]:
         if not seeds:
             raise SpecError("[sweep] seeds = [] is empty")
         for i, seed in enumerate(seeds):
-            if not _is_int(seed) or not 0 <= seed <= _MAX_SEED:
+            if not _is_int(seed) or not 0 <= seed <= MAX_SEED:
                 raise SpecError(f"[sweep] seeds[{i}] = {seed!r} is not an integer in [0, 2**63)")
         if len(set(seeds)) != len(seeds):
             dup = next(s for s in seeds if seeds.count(s) > 1)

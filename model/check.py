@@ -15,6 +15,7 @@ import numpy as np
 import pandas as pd
 
 from swarm_forage.agents.policies import Policy, get_policy
+from swarm_forage.model.declarations import DEFAULT_ROOT_SEED
 from swarm_forage.model.kernel import TRACE_FIELDS, simulate_set
 from swarm_forage.model.model import ForagingModel
 from swarm_forage.model.scenario import ForagingScenario
@@ -86,7 +87,7 @@ def compare(scenario: ForagingScenario, seed: int, every: int = EVERY) -> Compar
 
 def check_policy(
     policy: type[Policy] | str,
-    seed: int = 2013,
+    seed: int = DEFAULT_ROOT_SEED,
     settings: dict[str, dict[str, Any]] | None = None,
     **params: Any,
 ) -> list[Comparison]:

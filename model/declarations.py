@@ -189,5 +189,11 @@ SCENARIO_PARAMS: tuple[Param, ...] = (
     ),
 )
 
+#: The root seed every set's seed is spawned from unless one is given (``forage reproduce``,
+#: sweep files without ``root_seed``, ``check_policy``): the paper's year.
+DEFAULT_ROOT_SEED = 2013
+#: Seeds are stored as 64-bit integers (CSV, SQLite): the largest one a set may have.
+MAX_SEED = 2**63 - 1
+
 #: The scenario's own parameter names: no policy may declare one.
 RESERVED: frozenset[str] = frozenset(p.name for p in SCENARIO_PARAMS)

@@ -163,7 +163,7 @@ def rule(fn: Callable | None = None, *, inline: bool = False) -> Any:
     """Compile one rule (a function of numpy arrays, records and scalars), cached under the digest.
 
     ``@rule(inline=True)`` inlines it into compiled callers at numba's level: for rules that take
-    whole records (``Sim``, ``World``...), which would otherwise be passed field by field, a few
+    whole records (``Sim``, ``Site``...), which would otherwise be passed field by field, a few
     hundred machine words, on every call that LLVM declines to inline.
     """
     if fn is None:

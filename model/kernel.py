@@ -70,7 +70,7 @@ def advance(sim, params, out, rng):
     room = EVENTS_PER_ROBOT_STEP * sim.swarm.pos.shape[0]
     capacity = sim.log.rows.shape[0]
     rows = 0
-    floor, world, protocol = sim.floor, sim.world, sim.protocol
+    floor, site, protocol = sim.floor, sim.site, sim.protocol
     if clock[BEGUN] == 0:
         start_set(sim, params)
     while not set_over(clock, protocol):
@@ -80,7 +80,7 @@ def advance(sim, params, out, rng):
             # with the next run set up
             if sample_due(out, clock):
                 sample(sim.swarm, out)
-        while not run_over(floor.tally, clock, world.n_pucks, protocol):
+        while not run_over(floor.tally, clock, site.n_pucks, protocol):
             if out.rounds[0] == 0:
                 return rows
             if capacity > 0 and capacity - sim.log.count[0] < room:
@@ -88,7 +88,7 @@ def advance(sim, params, out, rng):
             play_round(sim, params, rng)
             if out.rounds[0] > 0:
                 out.rounds[0] -= 1
-            ended = run_over(floor.tally, clock, world.n_pucks, protocol)
+            ended = run_over(floor.tally, clock, site.n_pucks, protocol)
             if sample_due(out, clock) and (not ended or clock[RUN] + 1 >= protocol.runs):
                 sample(sim.swarm, out)
         close_run(sim, out.metrics[rows])

@@ -106,22 +106,22 @@ def count_cells_with(visited, seen):
 
 @rule
 def explored_states(sim):
-    return count_states(sim.floor.visited) / sim.world.n_states
+    return count_states(sim.floor.visited) / sim.site.n_states
 
 
 @rule
 def explored_states_cumulative(sim):
-    return count_states_with(sim.floor.visited, sim.floor.seen) / sim.world.n_states
+    return count_states_with(sim.floor.visited, sim.floor.seen) / sim.site.n_states
 
 
 @rule
 def explored_area(sim):
-    return count_cells(sim.floor.visited) / sim.world.n_cells
+    return count_cells(sim.floor.visited) / sim.site.n_cells
 
 
 @rule
 def explored_area_cumulative(sim):
-    return count_cells_with(sim.floor.visited, sim.floor.seen) / sim.world.n_cells
+    return count_cells_with(sim.floor.visited, sim.floor.seen) / sim.site.n_cells
 
 
 @rule

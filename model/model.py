@@ -73,13 +73,13 @@ class ForagingModel(mesa.Model):
         self.grid = OrthogonalVonNeumannGrid(
             (self.arena.width, self.arena.height), torus=False, random=self.random
         )
-        world, floor = sim.world, sim.floor
-        self.obstacle = self._layer("obstacle", False, world.obstacle)
-        self.home = self._layer("home", False, world.home)
+        site, floor = sim.site, sim.floor
+        self.obstacle = self._layer("obstacle", False, site.obstacle)
+        self.home = self._layer("home", False, site.home)
         self.puck = self._layer("puck", False, floor.puck)
         self.occupant = self._layer("occupant", -1, floor.occupant)
         self.sim = sim._replace(
-            world=world._replace(obstacle=self.obstacle, home=self.home),
+            site=site._replace(obstacle=self.obstacle, home=self.home),
             floor=floor._replace(puck=self.puck, occupant=self.occupant),
         )
         floor = self.sim.floor
@@ -150,7 +150,7 @@ class ForagingModel(mesa.Model):
         if self.collect_steps:
             self._collect()
         sim = self.sim
-        if rules.run_over(sim.floor.tally, sim.floor.clock, sim.world.n_pucks, sim.protocol):
+        if rules.run_over(sim.floor.tally, sim.floor.clock, sim.site.n_pucks, sim.protocol):
             self.schedule_event(self._end_run, at=self.time)
 
     def _drain_log(self) -> None:

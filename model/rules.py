@@ -154,9 +154,9 @@ def temperature(t_max, decay, t):
 
 
 @rule(inline=True)
-def cells(world, floor):
+def cells(site, floor):
     """The ``Grid`` of a set's state: what a move is resolved against."""
-    return Grid(world.obstacle, world.home, floor.puck, floor.occupant)
+    return Grid(site.obstacle, site.home, floor.puck, floor.occupant)
 
 
 @rule
@@ -352,26 +352,26 @@ def reset_world(sim, rng):
     The world's ``puck_cells`` are the fixed puck cells; when there are none, ``n_pucks`` pucks
     go to distinct cells drawn uniformly from ``floor_cells`` (a partial Fisher-Yates shuffle).
     """
-    world, floor, swarm = sim.world, sim.floor, sim.swarm
+    site, floor, swarm = sim.site, sim.floor, sim.swarm
     floor.puck[:, :] = False
     floor.occupant[:, :] = -1
     floor.visited[:, :, :] = False
     floor.tally[:] = 0
     floor.reward[0] = 0.0
-    if world.puck_cells.shape[0] > 0:
-        for k in range(world.puck_cells.shape[0]):
-            floor.puck[world.puck_cells[k, 0], world.puck_cells[k, 1]] = True
+    if site.puck_cells.shape[0] > 0:
+        for k in range(site.puck_cells.shape[0]):
+            floor.puck[site.puck_cells[k, 0], site.puck_cells[k, 1]] = True
     else:
         pool = floor.pool
         for k in range(pool.shape[0]):
             pool[k] = k
-        for k in range(world.n_pucks):
+        for k in range(site.n_pucks):
             j = k + random_index(pool.shape[0] - k, rng)
             pool[k], pool[j] = pool[j], pool[k]
-            floor.puck[world.floor_cells[pool[k], 0], world.floor_cells[pool[k], 1]] = True
-    for i in range(world.starts.shape[0]):
-        x = world.starts[i, 0]
-        z = world.starts[i, 1]
+            floor.puck[site.floor_cells[pool[k], 0], site.floor_cells[pool[k], 1]] = True
+    for i in range(site.starts.shape[0]):
+        x = site.starts[i, 0]
+        z = site.starts[i, 1]
         swarm.pos[i, 0] = x
         swarm.pos[i, 1] = z
         swarm.carrying[i] = 0
@@ -457,18 +457,18 @@ def act(sim, i, a, forced):
     picked-up puck leaves the floor, a delivered one is counted. The state after the move is
     marked visited, the mode advances, and the event log (when on) records what happened.
     """
-    world, floor, swarm = sim.world, sim.floor, sim.swarm
+    site, floor, swarm = sim.site, sim.floor, sim.swarm
     x = swarm.pos[i, 0]
     z = swarm.pos[i, 1]
     g = swarm.carrying[i]
     logging = sim.log.rows.shape[0] > 0
-    grid = cells(world, floor)
+    grid = cells(site, floor)
     if forced:
         floor.tally[REPULSIONS] += 1
         if logging:
             record_event(sim.log, floor.clock, i, REPULSION, x, z)
     nx, nz, ng, event = resolve_move(grid, x, z, g, a)
-    r = reward(sim.physics, g, event, world.home[nx, nz])
+    r = reward(sim.physics, g, event, site.home[nx, nz])
     if event == COLLIDED:
         floor.tally[COLLISIONS] += 1
     else:
@@ -500,7 +500,7 @@ def repulsion(sim, i, rng):
     """
     if sim.physics.repulsion_searching_only and sim.swarm.carrying[i] == 1:
         return -1
-    grid = cells(sim.world, sim.floor)
+    grid = cells(sim.site, sim.floor)
     return repulsion_action(grid, sim.swarm.pos, i, sim.physics.repulsion_r2, rng)
 
 
@@ -528,7 +528,7 @@ def decide(sim, i, params, rng):
     me = robot(sim.swarm, i)
     # sensing costs four neighbour lookups; a policy that does not sense never pays for them
     if POLICY_SENSES:
-        sight = sense(cells(sim.world, sim.floor), me.x, me.z, me.g)
+        sight = sense(cells(sim.site, sim.floor), me.x, me.z, me.g)
     else:
         sight = unsensed(me.x, me.z, me.g)
     return choose(me, sight, sim.floor.clock, sim.protocol, params, rng), False

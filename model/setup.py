@@ -26,8 +26,8 @@ from swarm_forage.model.state import (
     Physics,
     Protocol,
     Sim,
+    Site,
     Swarm,
-    World,
 )
 
 LOG_ROWS = 1 << 16  # the event log's buffer, emptied whenever it may fill up
@@ -71,7 +71,7 @@ def allocate(
     arena = layout.arena
     shape = (arena.width, arena.height)
     n = scenario.robots
-    world = World(
+    site = Site(
         obstacle=arena.obstacle,
         home=arena.home,
         reachable=layout.reachable,
@@ -125,4 +125,4 @@ def allocate(
         gauge=np.zeros((n, 2), dtype=np.float64),
     )
     log = Log(np.zeros((events, len(EVENT_COLUMNS)), dtype=np.int64), np.zeros(1, np.int64))
-    return Sim(world, physics, protocol, floor, swarm, log)
+    return Sim(site, physics, protocol, floor, swarm, log)

@@ -1,6 +1,6 @@
 """The named records the compiled rules pass around (``model.setup.allocate`` builds them).
 
-A set's whole state is one ``Sim``: the ``world`` (where things are; fixed for the set), the
+A set's whole state is one ``Sim``: the ``site`` (where things are; fixed for the set), the
 ``physics`` and ``protocol`` constants, the ``floor`` (what changes during a run, plus the
 set's clock), the ``swarm`` (every robot's position, gripper, mode, Q-table and policy state)
 and the event ``log``. Every driver builds it with ``model.setup`` and hands it to the same rules:
@@ -41,7 +41,7 @@ EVENT_KINDS = ("pickup", "deposit", "collision", "repulsion")
 EVENTS_PER_ROBOT_STEP = 2  # a repulsion, then one of pickup / deposit / collision
 
 
-class World(NamedTuple):
+class Site(NamedTuple):
     """Where things are, fixed for a set. Arrays are indexed ``[x, z]``; ``z`` grows north."""
 
     obstacle: np.ndarray  # bool: wall segment or box
@@ -114,7 +114,7 @@ class Log(NamedTuple):
 class Sim(NamedTuple):
     """One set's whole state."""
 
-    world: World
+    site: Site
     physics: Physics
     protocol: Protocol
     floor: Floor
@@ -123,7 +123,7 @@ class Sim(NamedTuple):
 
 
 class Grid(NamedTuple):
-    """The cells a move is resolved against (views of ``World`` and ``Floor``)."""
+    """The cells a move is resolved against (views of ``Site`` and ``Floor``)."""
 
     obstacle: np.ndarray
     home: np.ndarray

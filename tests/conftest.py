@@ -45,7 +45,7 @@ class Bench:
         self.sim: Sim = opened.sim
         self.engine.start_set(self.sim, self.params)
         self.sim.floor.occupant[:] = -1
-        self.obstacle, self.home = self.sim.world.obstacle, self.sim.world.home
+        self.obstacle, self.home = self.sim.site.obstacle, self.sim.site.home
         floor, swarm = self.sim.floor, self.sim.swarm
         self.puck, self.occupant, self.visited = floor.puck, floor.occupant, floor.visited
         self.tally, self.pos, self.q = floor.tally, swarm.pos, swarm.q

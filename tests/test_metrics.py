@@ -18,7 +18,7 @@ from tests.conftest import Bench
 def test_state_and_area_exploration_have_their_own_denominators():
     b = Bench(4, 3, robots=1)  # 12 cells, no home: 12 states with G = 0, 12 with G = 1
     b.home[0, 0] = True  # now 12 + 11 reachable states, 12 cells
-    sim = b.sim._replace(world=b.sim.world._replace(n_states=23, n_cells=12))
+    sim = b.sim._replace(site=b.sim.site._replace(n_states=23, n_cells=12))
     sim.floor.visited[:] = False
     sim.floor.visited[1, 1, 0] = sim.floor.visited[1, 1, 1] = True  # one cell, both states
     sim.floor.visited[2, 2, 1] = True

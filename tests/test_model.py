@@ -101,7 +101,7 @@ def test_exploration_counts_reachable_states_only(tmp_path):
     )
     # 15 cells, 3 walls, 1 walled off (0, 0): 11 reachable cells, 9 of them outside home
     assert model.where.unreachable == 1
-    assert model.sim.world.n_cells == 11 and model.sim.world.n_states == 11 + 9
+    assert model.sim.site.n_cells == 11 and model.sim.site.n_states == 11 + 9
     model.visited[:] = False
     model.visited[2, 1, 0] = model.visited[0, 2, 1] = True
     assert model.exploration == pytest.approx(2 / 20)

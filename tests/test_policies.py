@@ -55,7 +55,7 @@ class Setup:
 
     def choose(self, t: int = 0) -> int:
         sim = self.bench.sim
-        sight = rules.sense(rules.cells(sim.world, sim.floor), X, Z, G)
+        sight = rules.sense(rules.cells(sim.site, sim.floor), X, Z, G)
         return self.policy.choose(self.me(), sight, self.params, t, self.rng)
 
     def frequencies(self, t: int = 0, draws: int = DRAWS) -> np.ndarray:

@@ -125,7 +125,7 @@ def scenarios(draw, runs: int = 2, steps: int = 40) -> ForagingScenario:
 
 def check_step(model: ForagingModel) -> None:
     robots = model.robots
-    total = model.sim.world.n_pucks
+    total = model.sim.site.n_pucks
     carried = sum(int(r.carrying) for r in robots)
     assert int(model.puck.sum()) + carried + model.pucks_home == total, "pucks not conserved"
     cells = [tuple(int(v) for v in p) for p in model.positions]

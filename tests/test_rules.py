@@ -13,7 +13,7 @@ from tests.conftest import Bench
 
 def repel(b: Bench, rng: np.random.Generator) -> int:
     sim = b.sim
-    grid = rules.cells(sim.world, sim.floor)
+    grid = rules.cells(sim.site, sim.floor)
     return rules.repulsion_action(grid, sim.swarm.pos, 0, sim.physics.repulsion_r2, rng)
 
 

@@ -149,7 +149,7 @@ def test_q_learning_uses_alpha_gamma_and_the_best_next_value():
 
 def test_blocked_cells_are_the_four_edges_obstacles_and_robots():
     b = Bench(5, 4, robots=2)
-    grid = rules.cells(b.sim.world, b.sim.floor)
+    grid = rules.cells(b.sim.site, b.sim.floor)
     for x, z in ((-1, 0), (0, -1), (5, 0), (0, 4)):
         assert rules.blocked(grid, x, z)
     assert not rules.blocked(grid, 4, 3) and not rules.blocked(grid, 0, 0)
@@ -161,7 +161,7 @@ def test_blocked_cells_are_the_four_edges_obstacles_and_robots():
 
 def test_resolve_move_gives_each_event_and_leaves_a_collider_in_place():
     b = Bench(5, 5, robots=1)
-    grid = rules.cells(b.sim.world, b.sim.floor)
+    grid = rules.cells(b.sim.site, b.sim.floor)
     b.puck[2, 3] = True
     b.home[3, 2] = True
     assert rules.resolve_move(grid, 2, 2, 0, NORTH) == (2, 3, 1, rules.PICKED)
@@ -175,7 +175,7 @@ def test_resolve_move_gives_each_event_and_leaves_a_collider_in_place():
 
 def test_sense_reports_each_actions_resulting_state_in_action_order():
     b = Bench(5, 5, robots=1)
-    grid = rules.cells(b.sim.world, b.sim.floor)
+    grid = rules.cells(b.sim.site, b.sim.floor)
     b.puck[2, 3] = True
     b.obstacle[1, 2] = True
     sight = rules.sense(grid, 2, 2, 0)
@@ -233,7 +233,7 @@ def test_repulsion_reach_is_repulsion_mm_over_cell_mm_squared():
     b.place(0, 5, 5)
     b.place(1, 5, 7)
     sim = b.sim
-    grid = rules.cells(sim.world, sim.floor)
+    grid = rules.cells(sim.site, sim.floor)
     rng = np.random.default_rng(0)
     assert rules.repulsion_action(grid, sim.swarm.pos, 0, sim.physics.repulsion_r2, rng) == SOUTH
 
@@ -333,7 +333,7 @@ def test_resetting_the_world_places_pucks_and_robots_and_zeroes_the_run():
     floor.clock[RUN_STEP] = 11
     # Bench's world: random placement (no fixed cells) of n_pucks = 1 over every cell
     rules.reset_world(sim, np.random.default_rng(3))
-    assert int(floor.puck.sum()) == sim.world.n_pucks
+    assert int(floor.puck.sum()) == sim.site.n_pucks
     assert (floor.tally == 0).all() and floor.reward[0] == 0.0 and floor.clock[RUN_STEP] == 0
     assert floor.clock[STARTED] == 1
     assert int(floor.visited.sum()) == 1 and floor.visited[0, 0, 0]  # both start at (0, 0)
@@ -348,7 +348,7 @@ def test_the_exploration_denominator_of_the_default_map_is_786_states():
 
     model = ForagingModel(runs=1, steps_per_run=10, rng=1, collect_steps=False)
     # 20 x 20 cells, 5 boxes: 395 free cells with G = 0, and the 391 outside home with G = 1
-    assert model.sim.world.n_states == 786 and model.sim.world.n_cells == 395
+    assert model.sim.site.n_states == 786 and model.sim.site.n_cells == 395
     model.visited[:] = False
     model.seen[:] = False
     model.visited[3, 3, 0] = model.visited[3, 3, 1] = model.visited[4, 3, 0] = True
@@ -375,12 +375,12 @@ def test_each_metric_reads_its_own_counter():
     assert metrics.total_reward(b.sim) == -12.5
     assert metrics.count_states(floor.visited) == 2
     assert metrics.count_states_with(floor.visited, floor.seen) == 3
-    n = b.sim.world.n_states
+    n = b.sim.site.n_states
     assert metrics.explored_states(b.sim) == 2 / n
     assert metrics.explored_states_cumulative(b.sim) == 3 / n
     assert metrics.count_cells(floor.visited) == 2
     assert metrics.count_cells_with(floor.visited, floor.seen) == 3
-    assert metrics.explored_area(b.sim) == 2 / b.sim.world.n_cells
+    assert metrics.explored_area(b.sim) == 2 / b.sim.site.n_cells
 
 
 # --- random choices: exact, from the draws ------------------------------------------------------
@@ -673,7 +673,7 @@ def test_repulsion_folds_the_west_distance_by_its_difference():
 
 def test_robot_zero_blocks_its_cell_as_any_robot_does():
     b = Bench(5, 4, robots=2)
-    grid = rules.cells(b.sim.world, b.sim.floor)
+    grid = rules.cells(b.sim.site, b.sim.floor)
     b.place(0, 1, 3)
     assert rules.blocked(grid, 1, 3) and not rules.blocked(grid, 3, 1)
 
@@ -698,7 +698,7 @@ def test_repulsion_can_force_the_first_action_north():
 
 def test_resetting_the_world_puts_each_robot_on_its_own_start():
     b = Bench(6, 6, robots=2)
-    b.sim.world.starts[:] = [[1, 4], [3, 2]]
+    b.sim.site.starts[:] = [[1, 4], [3, 2]]
     b.place(0, 5, 5)
     rules.reset_world(b.sim, np.random.default_rng(3))
     assert b.pos.tolist() == [[1, 4], [3, 2]]
@@ -756,7 +756,7 @@ def test_repulsion_reaches_a_distant_robot_within_a_long_reach():
     b = Bench(robots=2, repulsion_mm=1e12)
     b.place(0, 1, 1)
     b.place(1, 9, 10)
-    grid = rules.cells(b.sim.world, b.sim.floor)
+    grid = rules.cells(b.sim.site, b.sim.floor)
     for seed in range(5):  # no tie to break: the same answer whatever the draw
         rng = np.random.default_rng(seed)
         assert rules.repulsion_action(grid, b.pos, 0, b.sim.physics.repulsion_r2, rng) == SOUTH
@@ -817,7 +817,7 @@ def test_repulsion_finds_the_same_neighbours_by_robot_list_and_by_disc_scan():
                 b.place(k, x, z)
             for k in range(far):
                 b.place(4 + k, k, 29)
-            grid = rules.cells(b.sim.world, b.sim.floor)
+            grid = rules.cells(b.sim.site, b.sim.floor)
             rng = np.random.default_rng(seed)
             answers.append(rules.repulsion_action(grid, b.pos, 0, 9.0, rng))
         assert answers[0] == answers[1], near
@@ -901,7 +901,7 @@ def test_counts_cover_every_cell_of_an_oblong_arena():
 
 def test_random_pucks_are_a_partial_fisher_yates_shuffle_of_the_floor_cells():
     b = Bench(3, 2, robots=1)  # Bench: random placement of one puck over the 6 floor cells
-    cells = b.sim.world.floor_cells.tolist()
+    cells = b.sim.site.floor_cells.tolist()
     for seed in range(12):
         u = draws(seed, 1)[0]
         rules.reset_world(b.sim, np.random.default_rng(seed))

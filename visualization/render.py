@@ -151,7 +151,7 @@ class Renderer:
     @classmethod
     def for_sim(cls, sim, cell: int = 16) -> Renderer:
         """A renderer for a set's world (``model.state.Sim``)."""
-        return cls(np.asarray(sim.world.obstacle), np.asarray(sim.world.home), cell)
+        return cls(np.asarray(sim.site.obstacle), np.asarray(sim.site.home), cell)
 
     def _upscale(self, cells: np.ndarray) -> np.ndarray:
         """``[x, z]`` cells (..., 3) to image pixels: north up, each cell ``cell`` pixels wide.

@@ -46,7 +46,7 @@ def read(sim, engine: Engine) -> Reading:
     engine.measure(sim, row)
     values = dict(zip(metric_names(), row.tolist(), strict=True))
     run = int(clock[RUN]) + 1 if clock[STARTED] else max(int(clock[RUN]), 1)
-    return Reading(run, sim.protocol.runs, int(values["steps"]), values, int(sim.world.n_pucks))
+    return Reading(run, sim.protocol.runs, int(values["steps"]), values, int(sim.site.n_pucks))
 
 
 def card_lines(title: str, reading: Reading) -> list[str]:
