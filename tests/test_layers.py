@@ -12,7 +12,6 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 TOOL = [sys.executable, str(ROOT / "tools" / "lint_imports.py")]
-FOLDERS = ("swarm_forage", "model", "agents", "experiments", "visualization", "envs", "data")
 
 
 def lint(root: Path) -> subprocess.CompletedProcess:
@@ -21,11 +20,13 @@ def lint(root: Path) -> subprocess.CompletedProcess:
 
 @pytest.fixture
 def copy(tmp_path: Path) -> Path:
-    for folder in FOLDERS:
-        if (ROOT / folder).is_dir():
-            shutil.copytree(
-                ROOT / folder, tmp_path / folder, ignore=shutil.ignore_patterns("__pycache__")
-            )
+    """A tree whose package is a copy of this one's read through its links: each module once,
+    at ``swarm_forage/model/...`` and so on."""
+    shutil.copytree(
+        ROOT / "swarm_forage",
+        tmp_path / "swarm_forage",
+        ignore=shutil.ignore_patterns("__pycache__", "*.nbi", "*.nbc"),
+    )
     shutil.copy(ROOT / "pyproject.toml", tmp_path / "pyproject.toml")
     return tmp_path
 
@@ -37,15 +38,16 @@ def test_the_package_keeps_its_layers_and_has_no_cycles():
 
 
 def test_the_simulation_importing_the_tooling_is_caught(copy: Path):
-    scenario = copy / "model" / "scenario.py"
+    scenario = copy / "swarm_forage" / "model" / "scenario.py"
     scenario.write_text(scenario.read_text() + "\nfrom swarm_forage.experiments import tables\n")
     result = lint(copy)
     assert result.returncode != 0 and "BROKEN" in result.stdout
 
 
 def test_an_import_cycle_is_caught(copy: Path):
-    (copy / "experiments" / "a.py").write_text("from swarm_forage.experiments import b\n")
-    (copy / "experiments" / "b.py").write_text("from swarm_forage.experiments import a\n")
+    experiments = copy / "swarm_forage" / "experiments"
+    (experiments / "a.py").write_text("from swarm_forage.experiments import b\n")
+    (experiments / "b.py").write_text("from swarm_forage.experiments import a\n")
     result = lint(copy)
     assert result.returncode != 0
     assert "import cycle: swarm_forage.experiments.a <-> swarm_forage.experiments.b" in (

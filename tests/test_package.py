@@ -1,8 +1,11 @@
-"""One installable package: the wheel, a fresh install used from an empty folder, a read-only
-install, and imports that a user's own ``model.py`` or ``agents/`` cannot shadow."""
+"""One installable package: the links that make it from the folders, the wheel, a fresh install
+used from an empty folder, a read-only install, an editable install without setuptools' import
+finder, a checkout without links, and imports that a user's own ``model.py`` or ``agents/``
+cannot shadow."""
 
 from __future__ import annotations
 
+import fnmatch
 import os
 import shutil
 import signal
@@ -11,6 +14,7 @@ import subprocess
 import sys
 import sysconfig
 import time
+import tomllib
 import urllib.request
 import zipfile
 from pathlib import Path
@@ -19,6 +23,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 DEV_SITE = Path(sysconfig.get_paths()["purelib"])
+SETUPTOOLS = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
 
 
 def run(cmd: list[str], **kwargs) -> subprocess.CompletedProcess:
@@ -72,6 +77,80 @@ def fresh(wheel: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
 def installed_package(venv: Path) -> Path:
     code = "import swarm_forage, pathlib; print(pathlib.Path(swarm_forage.__file__).parent)"
     return Path(run([str(venv / "bin" / "python"), "-c", code], cwd="/").stdout.strip())
+
+
+def test_the_links_are_the_one_way_from_the_folders_to_the_package() -> None:
+    # package-dir is one root, src/, which holds one link; every package the build lists is
+    # reached through the links and is the folder of its own name (the design card's layout).
+    assert SETUPTOOLS["package-dir"] == {"": "src"}
+    src = ROOT / "src"
+    assert [p.name for p in src.iterdir() if not p.name.endswith(".egg-info")] == ["swarm_forage"]
+    for package in SETUPTOOLS["packages"]:
+        top, *sub = package.split(".")
+        folder = ROOT.joinpath(*sub) if sub else ROOT / top
+        assert src.joinpath(top, *sub).resolve() == folder.resolve(), package
+    for link in (ROOT / "swarm_forage").iterdir():
+        if link.is_symlink():  # relative, so that a copy or another checkout keeps them right
+            assert os.readlink(link) == f"../{link.name}", link
+    # and no folder reached through them that holds modules or shipped data is left out
+    reached = set()
+    for folder, _, files in os.walk(src / "swarm_forage", followlinks=True):
+        package = ".".join(Path(folder).relative_to(src).parts)
+        shipped = ["*.py", *SETUPTOOLS["package-data"].get(package, [])]
+        if any(fnmatch.fnmatch(f, pattern) for f in files for pattern in shipped):
+            reached.add(package)
+    assert reached == set(SETUPTOOLS["packages"])
+
+
+def test_an_editable_install_is_a_path_entry_without_a_warning(tmp_path: Path) -> None:
+    # Any other layout makes setuptools install an import finder and warn, boxed, "Please be
+    # careful with folders in your working directory with the same name as your package".
+    code = (
+        "import sys, warnings, zipfile, setuptools.build_meta as backend\n"
+        "out = sys.argv[1]  # the backend rewrites sys.argv\n"
+        "with warnings.catch_warnings(record=True) as caught:\n"
+        "    warnings.simplefilter('always')\n"
+        "    name = backend.build_editable(out)\n"
+        "for w in caught:\n"
+        "    print('> warning:', w.category.__name__, w.message)\n"
+        "wheel = zipfile.ZipFile(f'{out}/{name}')\n"
+        "for n in wheel.namelist():\n"
+        "    if n.endswith('.pth') or n.endswith('.py'):\n"
+        "        print('>', n, wheel.read(n).decode().strip())\n"
+    )
+    out = run([sys.executable, "-c", code, str(tmp_path)], cwd=ROOT).stdout
+    # no warning, no finder module: one .pth file that puts src/ on sys.path
+    said = [line for line in out.splitlines() if line.startswith("> ")]
+    assert said == [f"> __editable__.swarm_forage-0.1.0.pth {ROOT / 'src'}"], out
+
+
+def test_a_checkout_without_links_is_told_so(tmp_path: Path) -> None:
+    # What git writes with core.symlinks=false (Windows' default): each link a small file that
+    # holds its target.
+    shutil.copytree(
+        ROOT / "swarm_forage",
+        tmp_path / "swarm_forage",
+        symlinks=True,
+        ignore=shutil.ignore_patterns("__pycache__"),
+    )
+    links = sorted(p for p in (tmp_path / "swarm_forage").iterdir() if p.is_symlink())
+    assert links, "swarm_forage/ holds no links"
+    for link in links:
+        target = os.readlink(link)
+        link.unlink()
+        link.write_text(target)
+    shutil.copy(ROOT / "pyproject.toml", tmp_path / "pyproject.toml")
+    names = ", ".join(link.name for link in links)
+    for command in (
+        [sys.executable, "-c", "import swarm_forage.model"],
+        [sys.executable, str(ROOT / "tools" / "lint_imports.py"), str(tmp_path)],
+    ):
+        result = subprocess.run(command, capture_output=True, text=True, cwd=tmp_path, timeout=300)
+        assert result.returncode != 0
+        assert f"swarm_forage: {names} in {tmp_path / 'swarm_forage'} are plain files" in (
+            result.stderr
+        ), result.stderr
+        assert "core.symlinks" in result.stderr
 
 
 def test_the_wheel_holds_one_top_level_package_with_its_data(wheel: Path) -> None:

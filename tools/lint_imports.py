@@ -1,38 +1,23 @@
 """Check the package's layering (import-linter contracts) and that no modules import in a cycle.
 
     python tools/lint_imports.py            # what `make test` and `make lint` run
+    python tools/lint_imports.py TREE       # another tree (the layer tests lint edited copies)
 
-import-linter reads a package from the file system, and swarm_forage is assembled from several
-top-level folders (``[tool.setuptools.package-dir]`` in ``pyproject.toml``). So the package is
-first staged as it installs, with symbolic links, in a temporary folder; the contracts in
-``pyproject.toml`` are then checked there, and grimp's import graph is searched for cycles.
+The package is read as a ``python`` started in TREE imports it: ``TREE/swarm_forage``, whose
+links (``model -> ../model``, ...) bring in the folders. The contracts in ``TREE/pyproject.toml``
+are checked there, and grimp's import graph is searched for cycles. A plain ``lint-imports`` at
+the root reads the same package; this script adds the cycle search and makes sure that what it
+reads is TREE's own package, complete.
 """
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
-import tempfile
-import tomllib
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-
-
-def stage(root: Path, into: Path) -> Path:
-    """Link the package's folders under ``into`` as they install; returns ``into``."""
-    config = tomllib.loads((root / "pyproject.toml").read_text())
-    mapping = config["tool"]["setuptools"]["package-dir"]
-    for package, folder in sorted(mapping.items(), key=lambda kv: kv[0].count(".")):
-        target = into.joinpath(*package.split("."))
-        source = root / folder
-        if package.count(".") == 0:
-            target.mkdir(parents=True)
-            for entry in source.glob("*.py"):
-                (target / entry.name).symlink_to(entry)
-        else:
-            target.symlink_to(source, target_is_directory=True)
-    return into
 
 
 def cycles(package: str) -> list[list[str]]:
@@ -51,20 +36,31 @@ def cycles(package: str) -> list[list[str]]:
     return [sorted(c) for c in nx.strongly_connected_components(edges) if len(c) > 1]
 
 
-def main(root: Path = ROOT) -> int:
-    with tempfile.TemporaryDirectory() as tmp:
-        staged = stage(root, Path(tmp))
-        env_path = str(staged)
-        code = subprocess.call(
-            [str(Path(sys.executable).with_name("lint-imports")), str(root / "pyproject.toml")],
-            cwd=staged,
-            env={"PYTHONPATH": env_path, "PATH": "/usr/bin:/bin"},
+def main(tree: Path = ROOT) -> int:
+    path = str(tree)
+    sys.path.insert(0, path)
+    # Imported first: a checkout without links stops here with the reason, not later with a
+    # lint of four modules; and the package linted must be this tree's, not an installed one.
+    try:
+        import swarm_forage
+    except ImportError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    if not Path(swarm_forage.__file__).is_relative_to(path):
+        print(
+            f"error: swarm_forage comes from {swarm_forage.__file__}, not {path}", file=sys.stderr
         )
-        sys.path.insert(0, env_path)
-        try:
-            found = cycles("swarm_forage")
-        finally:
-            sys.path.remove(env_path)
+        return 2
+    code = subprocess.call(
+        [
+            str(Path(sys.executable).with_name("lint-imports")),
+            "--no-cache",  # the layer tests lint edited copies whose files keep their times
+            str(tree / "pyproject.toml"),
+        ],
+        cwd=path,
+        env={"PYTHONPATH": path, "PATH": os.defpath},
+    )
+    found = cycles("swarm_forage")
     for group in found:
         print(f"import cycle: {' <-> '.join(group)}", file=sys.stderr)
     if not found:
