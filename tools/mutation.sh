@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Mutation testing (cosmic-ray) of the rulebook and policies, on a copy of the package laid out
 # as installed (swarm_forage/model, swarm_forage/agents, ...), so that mutants never touch the
-# work tree. Usage: tools/mutation.sh [WORKDIR]  (default: a fresh temporary folder).
+# work tree. The copy is swarm_forage/ read through its links (cp -L), as a build reads it: every
+# subpackage, once. Usage: tools/mutation.sh [WORKDIR]  (default: a fresh temporary folder).
 # Prints cosmic-ray's report; the session (WORKDIR/session.sqlite) can be resumed by rerunning
 # `cosmic-ray exec` there.
 set -euo pipefail
@@ -9,11 +10,7 @@ ROOT="$(cd "$(dirname "$0")/.." && pwd)"
 PY="${PYTHON:-$ROOT/.venv/bin/python}"
 WORK="${1:-$(mktemp -d -t forage-mutation-XXXX)}"
 "$PY" -m pip show cosmic-ray >/dev/null 2>&1 || "$PY" -m pip install --quiet 'cosmic-ray>=8.3'
-mkdir -p "$WORK/swarm_forage"
-cp "$ROOT"/swarm_forage/*.py "$WORK/swarm_forage/"
-for part in model agents experiments visualization data; do
-  rm -rf "${WORK:?}/swarm_forage/$part" && cp -r "$ROOT/$part" "$WORK/swarm_forage/$part"
-done
+rm -rf "${WORK:?}/swarm_forage" && cp -rL "$ROOT/swarm_forage" "$WORK/swarm_forage"
 rm -rf "${WORK:?}/tests" && cp -r "$ROOT/tests" "$WORK/tests"
 find "$WORK" -name __pycache__ -type d -prune -exec rm -rf {} +
 cp "$ROOT/pyproject.toml" "$ROOT/tools/mutation.toml" "$WORK/"
