@@ -24,31 +24,14 @@ ROOT = Path(__file__).resolve().parent.parent
 
 WORKER = textwrap.dedent(
     """
-    import importlib.util, json, sys, time, tomllib
+    import json, sys, time
     from pathlib import Path
-    if sys.argv[1]:
-        # The other tree's own modules, not this tree's editable install: its swarm_forage
-        # subpackages live in top-level folders (package-dir), which sys.path alone does not
-        # reach, so they would resolve to this tree's files.
-        tree = Path(sys.argv[1])
-        sys.path.insert(0, str(tree))
-        setup = tomllib.loads((tree / "pyproject.toml").read_text()).get("tool", {})
-        dirs = setup.get("setuptools", {}).get("package-dir", {})
-
-        class OtherTree:
-            @staticmethod
-            def find_spec(name, path=None, target=None):
-                if dirs.get(name, name) == name:
-                    return None
-                folder = tree / dirs[name]
-                return importlib.util.spec_from_file_location(
-                    name, folder / "__init__.py", submodule_search_locations=[str(folder)]
-                )
-
-        sys.meta_path.insert(0, OtherTree)
-    if sys.argv[1] and not (Path(sys.argv[1]) / "swarm_forage").is_dir():
-        # the layout before swarm_forage (top-level packages): importing swarm_forage here
-        # would find this tree's editable install and compare this tree with itself
+    # The tree's own code, not this tree's editable install (src/, at the end of sys.path): the
+    # tree first on sys.path, where its swarm_forage/ links reach its own folders.
+    tree = Path(sys.argv[1])
+    sys.path.insert(0, str(tree))
+    if not (tree / "swarm_forage").is_dir():
+        # the layout before swarm_forage (top-level packages)
         from model.kernel import simulate_set
         from model.scenario import ForagingScenario
     else:
@@ -72,16 +55,28 @@ WORKER = textwrap.dedent(
 )
 
 
-def worker(tree: Path | None) -> subprocess.Popen:
+def worker(tree: Path) -> subprocess.Popen:
     env = {**os.environ, "PYTHONDONTWRITEBYTECODE": "1"}
     return subprocess.Popen(
-        [sys.executable, "-c", WORKER, str(tree) if tree else ""],
+        [sys.executable, "-c", WORKER, str(tree)],
         stdin=subprocess.PIPE,
         stdout=subprocess.PIPE,
         text=True,
-        cwd=tree or ROOT,
+        cwd=tree,
         env=env,
     )
+
+
+def readable(tree: Path, revision: str) -> None:
+    """Refuse a tree whose package the worker cannot import as that tree's own."""
+    package = tree / "swarm_forage"
+    if package.is_dir() and not (package / "model").is_dir():
+        # between the package (package-dir) and its links: only setuptools' finder, installed
+        # for one tree at a time, could assemble it
+        raise SystemExit(
+            f"{revision}: swarm_forage/ there has no links to its folders (revisions before"
+            " 45b760b), so its package cannot be imported beside this tree's"
+        )
 
 
 def ask(proc: subprocess.Popen, policy: str, repeats: int) -> dict:
@@ -118,7 +113,11 @@ def main() -> None:
                 capture_output=True,
             )
         try:
-            before, after = worker(tree), worker(other if args.versus else None)
+            readable(tree, args.revision)
+            if args.versus:
+                readable(other, args.versus)
+            mine = other if args.versus else ROOT
+            before, after = worker(tree), worker(mine)
             print(f"kernel robot-steps/s, paper's set, best of {args.repeats} x {args.rounds}")
             label = args.versus or "this tree"
             print(f"| policy | {args.revision} | {label} | change |\n|---|---|---|---|")
@@ -128,8 +127,9 @@ def main() -> None:
                 for _ in range(args.rounds):
                     a = ask(before, policy, args.repeats)
                     b = ask(after, policy, args.repeats)
-                    if not Path(a["source"]).resolve().is_relative_to(tree.resolve()):
-                        raise SystemExit(f"{args.revision}'s worker ran {a['source']}")
+                    for answer, own, name in ((a, tree, args.revision), (b, mine, label)):
+                        if not Path(answer["source"]).resolve().is_relative_to(own.resolve()):
+                            raise SystemExit(f"{name}'s worker ran {answer['source']}")
                     if a["check"] != b["check"]:
                         raise SystemExit(f"{policy}: the two trees give different runs")
                     old.append(a["rate"])
