@@ -80,7 +80,7 @@ bench: $(STAMP)
 	$(if $(AGAINST),$(BIN)/python benchmarks/against.py $(AGAINST))
 
 clean:
-	rm -rf $(VENV) build *.egg-info .pytest_cache .ruff_cache
+	rm -rf $(VENV) build *.egg-info src/*.egg-info .pytest_cache .ruff_cache
 	find . -name __pycache__ -type d -prune -exec rm -rf {} +
 
 mutation: $(STAMP)
