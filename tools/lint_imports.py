@@ -54,7 +54,7 @@ def main(tree: Path = ROOT) -> int:
     code = subprocess.call(
         [
             str(Path(sys.executable).with_name("lint-imports")),
-            "--no-cache",  # the layer tests lint edited copies whose files keep their times
+            "--no-cache",  # writes nothing into the tree it reads
             str(tree / "pyproject.toml"),
         ],
         cwd=path,
