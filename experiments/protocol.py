@@ -50,12 +50,12 @@ def set_seeds(root_seed: int, count: int) -> list[int]:
     return [int(c.generate_state(1, dtype=np.uint64)[0] >> np.uint64(1)) for c in children]
 
 
-def stream_task(task: SetTask) -> Iterator[pd.DataFrame]:
+def stream_task(task: SetTask, scenario: ForagingScenario | None = None) -> Iterator[pd.DataFrame]:
     """Run one set, yielding its tidy per-run rows (``tables.run_columns()``) chunk by chunk.
 
     At most ``kernel.CHUNK_RUNS`` runs' rows are held at a time, whatever the set's length.
     """
-    scenario = task.scenario()
+    scenario = task.scenario() if scenario is None else scenario
     for frame in _run_chunks(scenario, task.seed, task.engine):
         yield tidy_runs(
             scenario,
@@ -77,7 +77,7 @@ def _run_chunks(scenario: ForagingScenario, seed: int, engine: str) -> Iterator[
     yield from open_set(scenario, seed, engine).chunks()
 
 
-def row_sizes(task: SetTask) -> tuple[int, int]:
+def row_sizes(task: SetTask, scenario: ForagingScenario | None = None) -> tuple[int, int]:
     """About how many bytes one run of ``task`` takes: as a CSV line, and held in a table.
 
     Measured on a row of typical values (a run at its step budget, fractions with 16 digits),
@@ -85,7 +85,7 @@ def row_sizes(task: SetTask) -> tuple[int, int]:
     """
     from swarm_forage.model.metrics import METRICS
 
-    scenario = task.scenario()
+    scenario = task.scenario() if scenario is None else scenario
     typical = {"run": [scenario.runs]}
     for metric in METRICS:
         if metric.integer:

@@ -1,20 +1,26 @@
-"""``forage run``: one set of one scenario, its table of runs and its provenance."""
+"""``forage run``: one set of one scenario, its table of runs, its picture and its provenance.
+
+The set is computed once (``observe.Watch``): its runs stream to ``runs.csv`` as they finish
+while its visits are counted for ``trajectory.png``. ``provenance.json`` says whether the run
+completed or was interrupted (Ctrl-C), and what was kept.
+"""
 
 from __future__ import annotations
 
 import sys
 from contextlib import nullcontext
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import pandas as pd
 
 from swarm_forage.experiments.figures import trajectory_figure
-from swarm_forage.experiments.observe import observe_set
+from swarm_forage.experiments.observe import Observed, Watch
 from swarm_forage.experiments.output import CsvStream, check_room, prepare_out, write_json
 from swarm_forage.experiments.plugins import absolute, load_plugins
-from swarm_forage.experiments.protocol import SetTask, check_seed, row_sizes, stream_task
-from swarm_forage.experiments.tables import provenance
+from swarm_forage.experiments.protocol import SetTask, check_seed, row_sizes
+from swarm_forage.experiments.tables import provenance, tidy_runs
 from swarm_forage.model.layout import layout
 from swarm_forage.model.metrics import metric_names
 from swarm_forage.model.scenario import ForagingScenario
@@ -37,12 +43,13 @@ def run_set(
     plugins: tuple[str, ...] = (),
     events: bool = False,
 ) -> tuple[pd.DataFrame, Path]:
-    """Run one set (fresh Q-tables, then ``runs`` runs) and write ``runs.csv`` to ``out``, with
-    ``trajectory.png`` (and ``events.csv`` when ``events``): see ``record_set``.
+    """Run one set (fresh Q-tables, then ``runs`` runs) once, and write to ``out``: ``runs.csv``,
+    ``trajectory.png`` (``events.csv`` too, with ``events``) and ``provenance.json``.
 
     Rows are streamed to ``runs.csv`` as runs finish, so memory does not grow with ``runs``;
     the table returned holds every run of a set of up to ``2 * SHOWN`` runs, else the first
-    and last ``SHOWN`` (``rows.attrs["runs"]`` is the set's count).
+    and last ``SHOWN`` (``rows.attrs["runs"]`` is the set's count). Ctrl-C at any point keeps
+    the finished runs in ``runs.csv.partial`` and writes ``provenance.json`` marked interrupted.
     """
     check_seed(seed)
     load_plugins(plugins)
@@ -56,69 +63,91 @@ def run_set(
             file=sys.stderr,
         )
     task = SetTask(scenario.params(), 1, seed, engine, plugins=absolute(plugins))
-    line, _ = row_sizes(task)
+    line, _ = row_sizes(task, scenario)
     check_room(out, line * scenario.runs, f"runs.csv of {scenario.runs} runs")
-    rows = stream_set(task, out / "runs.csv")
-    record_set(scenario, seed, rows, out, events)
-    write_json(
-        out / "provenance.json",
-        provenance(
-            seed=seed,
-            engine=engine,
-            parameters=scenario.params(),
-            plugins=plugins,
-            reachable_cells=where.n_cells,
-            unreachable_cells=where.unreachable,
-            trajectory_engine="kernel",
-        ),
-    )
+    meta = {
+        "seed": seed,
+        "engine": engine,
+        "parameters": scenario.params(),
+        "plugins": plugins,
+        "reachable_cells": where.n_cells,
+        "unreachable_cells": where.unreachable,
+    }
+    finished = Finished()
+    try:
+        rows, seen = stream_set(task, scenario, out, events, finished)
+        trajectory_figure(seen, f"{scenario.policy}, seed {seed}", out / "trajectory.png")
+        finished.files.append("trajectory.png")
+    except KeyboardInterrupt:
+        write_json(out / "provenance.json", provenance(**meta, **finished.record(True)))
+        raise
+    write_json(out / "provenance.json", provenance(**meta, **finished.record(False)))
     return rows, out
 
 
-def stream_set(task: SetTask, path: Path) -> pd.DataFrame:
-    """Run the set, appending its rows to ``path`` chunk by chunk; return the rows to show.
+@dataclass
+class Finished:
+    """What a ``forage run`` has written so far, for its provenance."""
 
-    Ctrl-C keeps the runs finished so far in ``<path>.partial`` and says so (exit 130).
+    runs: int = 0
+    files: list[str] = field(default_factory=list)
+
+    def record(self, interrupted: bool) -> dict[str, Any]:
+        status = "interrupted" if interrupted else "complete"
+        return {"status": status, "runs_finished": self.runs, "files": list(self.files)}
+
+
+def stream_set(
+    task: SetTask,
+    scenario: ForagingScenario,
+    out: Path,
+    events: bool = False,
+    finished: Finished | None = None,
+) -> tuple[pd.DataFrame, Observed]:
+    """Run the set once, appending its rows to ``runs.csv`` (and its log to ``events.csv``)
+    chunk by chunk; return the rows to show and what the set did.
+
+    Ctrl-C keeps the runs finished so far in ``runs.csv.partial`` and says so (exit 130).
     """
     from tqdm.auto import tqdm
 
+    finished = Finished() if finished is None else finished
     runs = task.params["runs"]
     head = tail = pd.DataFrame()
-    steps = 0
     with (
         tqdm(total=runs, desc=f"{task.params['policy']} set", unit="run", file=sys.stderr) as bar,
-        CsvStream(path) as csv,
+        CsvStream(out / "runs.csv") as csv,
+        CsvStream(out / "events.csv") if events else nullcontext() as log,
     ):
+        watch = Watch(scenario, task.seed, task.engine, log.write if log else None)
         try:
-            for rows in stream_task(task):
+            for frame in watch_chunks(watch):
+                rows = tidy_runs(
+                    scenario, frame, set_index=task.set_index, seed=task.seed, engine=task.engine
+                )
                 csv.write(rows)
+                finished.runs += len(rows)
                 bar.update(len(rows))
-                steps += int(rows["steps"].sum())
                 if len(head) < SHOWN:
                     head = pd.concat([head, rows.iloc[: SHOWN - len(head)]], ignore_index=True)
                 tail = pd.concat([tail, rows], ignore_index=True).iloc[-SHOWN:]
         except KeyboardInterrupt:
             kept = csv.abandon()
+            if log is not None and log.abandon():
+                finished.files.append("events.csv.partial")
+            if kept:
+                finished.files.append(kept.name)
             where = f"; the {csv.rows} finished runs are in {kept}" if kept else ""
             print(f"interrupted{where}", file=sys.stderr)
             raise
+    finished.files += ["runs.csv", *(["events.csv"] if events else [])]
     first = head.iloc[: max(0, runs - len(tail))]  # a short set: no row twice
     frame = pd.concat([first, tail], ignore_index=True)
     frame.attrs["runs"] = runs
-    frame.attrs["steps"] = steps  # time-steps of all its runs
-    return frame
+    frame.attrs["steps"] = watch.steps  # time-steps of all its runs
+    return frame, watch.observed()
 
 
-def record_set(
-    scenario: ForagingScenario, seed: int, rows: pd.DataFrame, out: Path, events: bool
-) -> None:
-    """``trajectory.png`` (and, with ``events``, ``events.csv``) of the set just run, from the
-    kernel (the same trajectory whichever engine ran it, which the runs' count and total steps
-    confirm), streamed like ``runs.csv``."""
-    with CsvStream(out / "events.csv") if events else nullcontext() as log:
-        seen = observe_set(scenario, seed, log.write if log else None)
-        if (seen.runs, seen.steps) != (rows.attrs["runs"], rows.attrs["steps"]):
-            raise RuntimeError(
-                "the kernel's trajectory of this set disagrees with the engine's runs"
-            )
-    trajectory_figure(seen, f"{scenario.policy}, seed {seed}", out / "trajectory.png")
+def watch_chunks(watch: Watch) -> Any:
+    """The set's chunks of runs (a seam for tests that interrupt a run part-way)."""
+    return watch.chunks()

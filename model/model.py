@@ -210,6 +210,13 @@ class ForagingModel(mesa.Model):
         parts = [*self._events, events_frame(log.rows[: log.count[0]].copy())]
         return pd.concat(parts, ignore_index=True)
 
+    def take_events(self) -> pd.DataFrame:
+        """The event log since the last take (``events=True``), emptied: for streaming it."""
+        frame = self.events_frame()
+        self._events.clear()
+        self.sim.log.count[0] = 0
+        return frame
+
     def finish_run(self) -> None:
         """Step to the end of the current run (the app's "skip to end of run")."""
         run = self.run

@@ -182,3 +182,22 @@ def test_observed_visits_add_up_to_the_runs() -> None:
     assert seen.visits[rules.GRABBING].sum() == (kinds == "pickup").sum()
     assert seen.visits[rules.DEPOSIT_MODE].sum() == (kinds == "deposit").sum()
     assert seen.q.shape == (4, *seen.obstacle.shape, 2, 4)
+
+
+def test_one_watched_pass_sees_the_same_set_on_either_engine() -> None:
+    from swarm_forage.experiments.observe import Watch
+
+    scenario = ForagingScenario(policy="boltzmann", runs=3, steps_per_run=600)
+    seen, tables, logs = {}, {}, {}
+    for engine in ("kernel", "mesa"):
+        chunks: list[pd.DataFrame] = []
+        watch = Watch(scenario, 4, engine, events=chunks.append)
+        tables[engine] = pd.concat(list(watch.chunks()), ignore_index=True)
+        seen[engine] = watch.observed()
+        logs[engine] = pd.concat(chunks, ignore_index=True).astype({"kind": str})
+    pd.testing.assert_frame_equal(tables["kernel"], tables["mesa"])
+    assert tables["kernel"]["run"].tolist() == [1, 2, 3]
+    kernel, mesa = seen["kernel"], seen["mesa"]
+    assert np.array_equal(kernel.visits, mesa.visits) and np.array_equal(kernel.q, mesa.q)
+    assert kernel.visits.sum() == kernel.steps * scenario.robots > 0
+    pd.testing.assert_frame_equal(logs["kernel"], logs["mesa"], check_dtype=False)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import io
+import json
 import os
 import signal
 import sqlite3
@@ -79,17 +80,61 @@ def test_ctrl_c_keeps_the_finished_runs_under_a_name_that_is_not_complete(
 ):
     import swarm_forage.experiments.runner as runner
 
-    def interrupted(task):
-        yield from itertools_islice(stream_task(task), 2)
+    def interrupted(watch):
+        yield from itertools_islice(watch.chunks(), 2)
         raise KeyboardInterrupt
 
     monkeypatch.setattr(kernel, "CHUNK_RUNS", 5)
-    monkeypatch.setattr(runner, "stream_task", interrupted)
+    monkeypatch.setattr(runner, "watch_chunks", interrupted)
     out = tmp_path / "run"
     assert main(["run", "--runs", "40", "--steps", "50", "--out", str(out)]) == 130
     assert "the 10 finished runs are in" in capsys.readouterr().err
     assert not (out / "runs.csv").exists()
     assert pd.read_csv(out / "runs.csv.partial")["run"].tolist() == list(range(1, 11))
+    meta = json.loads((out / "provenance.json").read_text())
+    assert meta["status"] == "interrupted" and meta["runs_finished"] == 10
+    assert meta["files"] == ["runs.csv.partial"]
+
+
+def test_ctrl_c_while_drawing_the_trajectory_leaves_provenance_marked_interrupted(
+    tmp_path, capsys, monkeypatch
+):
+    import swarm_forage.experiments.runner as runner
+
+    def drawing(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(runner, "trajectory_figure", drawing)
+    out = tmp_path / "run"
+    assert main(["run", "--runs", "3", "--steps", "50", "--out", str(out)]) == 130
+    meta = json.loads((out / "provenance.json").read_text())
+    assert meta["status"] == "interrupted" and meta["runs_finished"] == 3
+    assert meta["files"] == ["runs.csv"]  # complete; no trajectory.png
+    assert pd.read_csv(out / "runs.csv")["run"].tolist() == [1, 2, 3]
+    assert not (out / "trajectory.png").exists()
+
+
+@pytest.mark.parametrize("engine", ["kernel", "mesa"])
+def test_forage_run_computes_its_set_once(tmp_path, monkeypatch, engine):
+    from swarm_forage.model import drivers
+
+    opened = []
+    real = drivers.open_set
+
+    def counted(*args, **kwargs):
+        opened.append(args)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(drivers, "open_set", counted)
+    for module in ("swarm_forage.experiments.observe", "swarm_forage.experiments.protocol"):
+        monkeypatch.setattr(f"{module}.open_set", counted)
+    out = tmp_path / "run"
+    args = ["run", "--runs", "3", "--steps", "200", "--engine", engine, "--events"]
+    assert main([*args, "--out", str(out)]) == 0
+    assert len(opened) == 1  # runs.csv, events.csv and trajectory.png from one pass
+    meta = json.loads((out / "provenance.json").read_text())
+    assert meta["status"] == "complete" and meta["runs_finished"] == 3
+    assert meta["files"] == ["runs.csv", "events.csv", "trajectory.png"]
 
 
 def itertools_islice(iterable, n):
