@@ -66,7 +66,7 @@ class Khepera(CellAgent):
     def step(self) -> None:
         """Sense, decide, move and learn: one call of the compiled step rule."""
         m = self.model
-        move = m.engine.robot_step(m.sim, self.index, m.params, m.rng)
+        move = m._turn(m.sim, self.index, m.params, m._handle)
         if (move.nx, move.nz) != self.cell.coordinate:
             self.cell = m.grid[(move.nx, move.nz)]
         self.carrying = bool(move.ng)

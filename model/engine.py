@@ -16,9 +16,17 @@ from typing import Any
 
 from swarm_forage.agents.policies import Policy, get_policy
 from swarm_forage.model import rules
+from swarm_forage.model.fastcall import generator
 from swarm_forage.model.jit import internal, prefetch, rule, specialise
 from swarm_forage.model.metrics import METRICS, compose
-from swarm_forage.model.rules import activation_order, finish_run, reset_world, robot, tick
+from swarm_forage.model.rules import (
+    activation_order,
+    finish_run,
+    reset_world,
+    robot,
+    run_over,
+    tick,
+)
 from swarm_forage.model.state import BEGUN
 
 
@@ -84,6 +92,25 @@ def play_round(sim, params, rng):
 
 
 # Bound per policy by ``engine``; the names exist here so that the module reads (and lints) whole.
+def robot_turn(sim, i, params, handle):
+    """``robot_step`` with its draws from the Generator whose addresses ``handle`` holds
+    (``model.fastcall``): the Mesa model's call per robot, at the cost of the call alone."""
+    return robot_step(sim, i, params, generator(handle))
+
+
+@rule
+def shuffle(order, handle):
+    """A round begins: the activation order shuffled (``activation_order``), by handle."""
+    activation_order(order, generator(handle))
+
+
+@rule
+def close_round(sim):
+    """A round ends: the clock ticks; True when the run is over (``run_over``)."""
+    tick(sim.floor.clock, sim.protocol)
+    return run_over(sim.floor.tally, sim.floor.clock, sim.site.n_pucks, sim.protocol)
+
+
 robot_step = policy_start_set = policy_start_run = write_metrics = rules._unbound
 
 
@@ -100,6 +127,7 @@ class Engine:
     start_run: Any  # (sim, params, rng)
     close_run: Any  # (sim, row)
     measure: Any  # (sim, row): the metrics now
+    robot_turn: Any  # (sim, i, params, handle) -> Move: robot_step, its Generator by handle
     loop: dict[str, Any]  # the batch loop's parts, for compiled callers only (model.kernel)
 
 
@@ -145,5 +173,6 @@ def _engine(policy: type[Policy], metrics: tuple) -> Engine:
         start_run=specialise(start_run, tag, **begins),
         close_run=specialise(close_run, chain, **ends),
         measure=specialise(measure, chain, write_metrics=write),
+        robot_turn=specialise(robot_turn, tag, robot_step=step),
         loop=loop,
     )

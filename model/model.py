@@ -31,7 +31,8 @@ import pandas as pd
 from mesa.discrete_space import OrthogonalVonNeumannGrid
 
 from swarm_forage.agents.khepera import Khepera
-from swarm_forage.model import rules
+from swarm_forage.model.engine import close_round, shuffle
+from swarm_forage.model.fastcall import direct, rng_handle
 from swarm_forage.model.frames import events_frame
 from swarm_forage.model.metrics import METRICS, metric_names
 from swarm_forage.model.scenario import ForagingScenario
@@ -89,6 +90,11 @@ class ForagingModel(mesa.Model):
         self.positions = swarm.pos
 
         self.engine.start_set(self.sim, self.params)
+        # what runs every round, called at the cost of the call alone (``model.fastcall``)
+        self._handle = rng_handle(self.rng)
+        self._turn = direct(self.engine.robot_turn, self.sim, 0, self.params, self._handle)
+        self._shuffle = direct(shuffle, self.sim.swarm.order, self._handle)
+        self._close_round = direct(close_round, self.sim)
         self.robots = [Khepera(self, i) for i in range(scenario.robots)]
         self.run = 1
         self.datacollector = mesa.DataCollector(
@@ -100,12 +106,13 @@ class ForagingModel(mesa.Model):
             tables={"runs": ["run", *metric_names()]},
         )
         self._now = np.zeros(len(METRICS))  # every metric's value at the last collection
+        self._measure = direct(self.engine.measure, self.sim, self._now)
         self._start_run()
         if collect_steps:
             self._collect()
 
     def _collect(self) -> None:
-        self.engine.measure(self.sim, self._now)
+        self._measure(self.sim, self._now)
         self.datacollector.collect(self)
 
     def _layer(self, name: str, default: Any, data: np.ndarray) -> np.ndarray:
@@ -142,15 +149,14 @@ class ForagingModel(mesa.Model):
         """A round: every robot acts once, in an order shuffled with the model's Generator."""
         if not self.running:
             return
-        rules.activation_order(self.sim.swarm.order, self.rng)
+        self._shuffle(self.sim.swarm.order, self._handle)
         for i in self.sim.swarm.order:
             self.robots[i].step()
-        rules.tick(self.sim.floor.clock, self.sim.protocol)
+        over = self._close_round(self.sim)  # the clock ticks
         self._drain_log()
         if self.collect_steps:
             self._collect()
-        sim = self.sim
-        if rules.run_over(sim.floor.tally, sim.floor.clock, sim.site.n_pucks, sim.protocol):
+        if over:
             self.schedule_event(self._end_run, at=self.time)
 
     def _drain_log(self) -> None:
