@@ -44,16 +44,7 @@ def parse_params(pairs: Sequence[str], plugins: Sequence[str] = ()) -> dict[str,
 def cmd_run(args: argparse.Namespace) -> int:
     from swarm_forage.experiments.runner import run_set, shown
 
-    params = parse_params(args.param, args.plugin)
-    for key, value in (
-        ("policy", args.policy),
-        ("runs", args.runs),
-        ("steps_per_run", args.steps),
-        ("map", args.map),
-        ("world", args.world),
-    ):
-        if value is not None:
-            params[key] = value
+    params = scenario_params(args)
     rows, out = run_set(params, args.seed, args.engine, args.out, tuple(args.plugin), args.events)
     print(rows[shown()].to_string(index=False))
     if len(rows) < rows.attrs.get("runs", len(rows)):
@@ -67,15 +58,7 @@ def cmd_record(args: argparse.Namespace) -> int:
     from swarm_forage.visualization.record import Plan, parse_runs, record
     from swarm_forage.visualization.scene import View
 
-    params = parse_params(args.param, args.plugin)
-    for key, value in (
-        ("policy", args.policy),
-        ("steps_per_run", args.steps),
-        ("map", args.map),
-        ("world", args.world),
-    ):
-        if value is not None:
-            params[key] = value
+    params = scenario_params(args)
     plan = Plan(
         params,
         args.seed,
@@ -101,16 +84,19 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     from swarm_forage.experiments.reproduce import reproduce
 
     policies = [p for chunk in (args.policies or []) for p in chunk.split(",") if p]
+    # reproduce takes runs and steps as its preset's overrides (None: the preset's), and a
+    # policy list of its own, so those two flags are passed apart from the other parameters
+    params = scenario_params(args)
     result = reproduce(
         sets=args.sets,
-        runs=args.runs,
-        steps=args.steps,
+        runs=params.pop("runs", None),
+        steps=params.pop("steps_per_run", None),
         policies=policies or None,
         seed=args.seed,
         workers=args.workers,
         quick=args.quick,
         engine=args.engine,
-        params={**parse_params(args.param, args.plugin), **world_of(args)},
+        params=params,
         out=args.out,
         plugins=tuple(args.plugin),
     )
@@ -123,10 +109,6 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         )
         return 130
     return 0
-
-
-def world_of(args: argparse.Namespace) -> dict[str, Any]:
-    return {"world": args.world} if args.world else {}
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
@@ -164,90 +146,162 @@ def cmd_app(args: argparse.Namespace) -> int:
     return launch(port=args.port, host=args.host)
 
 
+# --- the flags ------------------------------------------------------------------------------
+# Each flag below is defined once, by one helper, and any subcommand that takes it calls that
+# helper: a flag means the same and says the same in every subcommand that has it.
+
+# The scenario flags: each sets one declared parameter (``model.scenario.SCENARIO_PARAMS``),
+# whose doc and default are its help. Flag and parameter share a name but for ``--steps``,
+# which sets ``steps_per_run`` (the shorter flag came first and scripts use it).
+SCENARIO_FLAGS: dict[str, str] = {
+    "policy": "policy",
+    "runs": "runs",
+    "steps": "steps_per_run",
+    "map": "map",
+    "world": "world",
+}
+
+
+def _help(text: str) -> str:
+    return text.replace("%", "%%")  # argparse formats help with %: a declaration's text is literal
+
+
+def add_scenario_flags(p: argparse.ArgumentParser, *flags: str) -> None:
+    """``--policy``, ``--runs``, ... (a choice of ``SCENARIO_FLAGS``), read from the ``Param``s.
+
+    Each flag's value lands in ``args.<parameter name>`` and is None when the flag is not
+    given, so that ``--param`` and a world's own ``[parameters]`` give way only to a flag
+    actually typed (``scenario_params``). The flags added are remembered in
+    ``args.scenario_flags``. ``--param`` and ``--plugin`` come with them, in the same group.
+    """
+    from swarm_forage.model.scenario import SCENARIO_PARAMS
+
+    declared = {param.name: param for param in SCENARIO_PARAMS}
+    group = p.add_argument_group("scenario")
+    for flag in flags:
+        param = declared[SCENARIO_FLAGS[flag]]
+        default = param.none_means if param.default is None else param.default
+        group.add_argument(
+            f"--{flag}",
+            dest=param.name,
+            type=param.kind,
+            default=None,
+            metavar=flag.upper(),
+            help=_help(f"{param.doc} (default: {default})"),
+        )
+    p.set_defaults(scenario_flags=tuple(SCENARIO_FLAGS[flag] for flag in flags))
+    # every subcommand with scenario flags takes any other parameter by name, and the code
+    # that declares more
+    group.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="any scenario parameter, e.g. --param epsilon=0.1 (repeatable)",
+    )
+    group.add_argument(
+        "--plugin",
+        action="append",
+        default=[],
+        metavar="MODULE_OR_FILE",
+        help="import this first: a module or .py file registering policies or metrics",
+    )
+
+
+def scenario_params(args: argparse.Namespace) -> dict[str, Any]:
+    """The parameters a command line sets: ``--param`` pairs, then the scenario flags given."""
+    params = parse_params(args.param, args.plugin)
+    for name in args.scenario_flags:
+        value = getattr(args, name)
+        if value is not None:
+            params[name] = value
+    return params
+
+
+def add_seed_flag(
+    p: argparse.ArgumentParser, default: int = 0, meaning: str = "the set's seed"
+) -> None:
+    """``--seed``: a set's own seed (``run``, ``record``) or the root that spawns them all."""
+    p.add_argument("--seed", type=int, default=default, help=f"{meaning} (default: {default})")
+
+
+def add_engine_flag(p: argparse.ArgumentParser) -> None:
+    """``--engine``: which driver runs the rules (both give the same trajectory)."""
+    p.add_argument(
+        "--engine",
+        choices=ENGINES,
+        default=ENGINES[0],
+        help=f"{ENGINES[0]}: the compiled kernel (default), or {ENGINES[1]}: the Mesa model",
+    )
+
+
+def add_out_flag(p: argparse.ArgumentParser, meaning: str = "output folder") -> None:
+    p.add_argument("--out", type=Path, help=meaning)
+
+
+def add_workers_flag(p: argparse.ArgumentParser, meaning: str) -> None:
+    p.add_argument("--workers", type=int, help=f"{meaning} (default: all cores)")
+
+
 # --- the parser -----------------------------------------------------------------------------
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from swarm_forage.experiments.sweepspec import DEFAULT_ROOT_SEED
+
     parser = _Parser(prog="forage", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
-    def common(p: argparse.ArgumentParser) -> None:
-        p.add_argument(
-            "--param",
-            action="append",
-            default=[],
-            metavar="KEY=VALUE",
-            help="any scenario parameter, e.g. --param epsilon=0.1 (repeatable)",
-        )
-        p.add_argument(
-            "--plugin",
-            action="append",
-            default=[],
-            metavar="MODULE_OR_FILE",
-            help="import this first: a module or .py file registering policies or metrics",
-        )
-        p.add_argument(
-            "--engine",
-            choices=ENGINES,
-            default="kernel",
-            help="compiled kernel (default) or the Mesa model",
-        )
-        p.add_argument("--out", type=Path, help="output folder")
-
     run = sub.add_parser("run", help="run one set of one policy, write runs.csv")
-    run.add_argument("--policy", help="learning policy (default fifo-list)")
-    run.add_argument("--runs", type=int, help="runs in the set (default 40)")
-    run.add_argument("--steps", type=int, help="step limit of a run (default 30000)")
-    run.add_argument("--seed", type=int, default=0, help="the set's seed (default 0)")
-    run.add_argument("--map", help="a text map (name in data/maps/ or a file) for the layout")
-    run.add_argument("--world", help="a world (name in data/worlds/ or a file; default literal)")
+    add_scenario_flags(run, "policy", "runs", "steps", "map", "world")
+    add_seed_flag(run)
     run.add_argument(
         "--events", action="store_true", help="also write events.csv (run, step, robot, kind, x, z)"
     )
-    common(run)
+    add_engine_flag(run)
+    add_out_flag(run)
     run.set_defaults(func=cmd_run)
 
     rec = sub.add_parser("record", help="chosen runs of one set as a video (MP4 or GIF)")
+    # not the scenario's --runs: which runs of the set to film (the set has the scenario's runs)
     rec.add_argument("--runs", required=True, help="runs to record, e.g. 1,40 (1-based)")
     rec.add_argument("-o", "--output", type=Path, required=True, help="video file: .mp4 or .gif")
-    rec.add_argument("--policy", help="learning policy (default fifo-list)")
-    rec.add_argument("--seed", type=int, default=0, help="the set's seed (default 0)")
-    rec.add_argument("--steps", type=int, help="step limit of a run (default 30000)")
-    rec.add_argument("--map", help="a text map (name in data/maps/ or a file) for the layout")
-    rec.add_argument("--world", help="a world (name in data/worlds/ or a file; default literal)")
+    add_scenario_flags(rec, "policy", "steps", "map", "world")
+    add_seed_flag(rec)
     rec.add_argument("--side-by-side", action="store_true", help="the chosen runs side by side")
     rec.add_argument("--versus", metavar="POLICY", help="another policy's set beside this one")
-    rec.add_argument("--every", type=int, default=5, help="time-steps between frames (default 5)")
-    rec.add_argument("--fps", type=float, default=30.0, help="frames a second (default 30)")
+    rec.add_argument(
+        "--every", type=int, default=5, help="time-steps between frames (default %(default)s)"
+    )
+    rec.add_argument(
+        "--fps", type=float, default=30.0, help="frames a second (default %(default)g)"
+    )
     rec.add_argument(
         "--overlay", default="none", help="none, max-q-0, max-q-1, visited or tabu (default none)"
     )
     rec.add_argument("--robot", type=int, default=0, help="the robot an overlay is about")
-    rec.add_argument("--cell", type=int, default=16, help="pixels a cell (default 16)")
-    rec.add_argument("--param", action="append", default=[], metavar="KEY=VALUE", help="as run")
-    rec.add_argument("--plugin", action="append", default=[], metavar="MODULE_OR_FILE")
-    rec.add_argument("--engine", choices=ENGINES, default="kernel", help="as run (default kernel)")
+    rec.add_argument("--cell", type=int, default=16, help="pixels a cell (default %(default)s)")
+    add_engine_flag(rec)
     rec.set_defaults(func=cmd_record)
 
     rep = sub.add_parser("reproduce", help="the paper's protocol and Table I")
     rep.add_argument("--sets", type=int, help="sets per policy (default 10)")
-    rep.add_argument("--runs", type=int, help="runs per set (default 40)")
-    rep.add_argument("--steps", type=int, help="step limit of a run (default 30000)")
+    add_scenario_flags(rep, "runs", "steps", "world")
     rep.add_argument("--policies", nargs="+", help="policies (default: all nine)")
-    rep.add_argument("--seed", type=int, default=2013, help="root seed (default 2013)")
-    rep.add_argument("--world", help="a world (name in data/worlds/ or a file; default literal)")
-    rep.add_argument("--workers", type=int, help="processes (default: all cores)")
+    add_seed_flag(rep, DEFAULT_ROOT_SEED, "root seed, from which every set's seed is spawned")
+    add_workers_flag(rep, "processes")
     rep.add_argument(
         "--quick", action="store_true", help="small preset: 2 sets x 5 runs x 3000 steps"
     )
-    common(rep)
+    add_engine_flag(rep)
+    add_out_flag(rep)
     rep.set_defaults(func=cmd_reproduce)
 
     sw = sub.add_parser("sweep", help="run a sweep file (resumable), results in SQLite")
     sw.add_argument("spec", help="sweep file (TOML), or the name of a shipped one")
-    sw.add_argument("--out", type=Path, help="output folder (default results/<name>)")
-    sw.add_argument("--workers", type=int, help="local processes (default: all cores)")
-    sw.add_argument("--engine", choices=ENGINES, default="kernel")
+    add_out_flag(sw, "output folder (default results/<name>)")
+    add_workers_flag(sw, "local processes")
+    add_engine_flag(sw)
     sw.add_argument("--scheduler", help="Dask scheduler address, e.g. tcp://host:8786")
     sw.add_argument(
         "--force", action="store_true", help="accept a changed sweep file over existing results"
@@ -286,7 +340,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--settle", default="3,7", help="the range a policy's gauge should settle in (3,7)"
     )
     sc.add_argument("--top", type=int, default=5, help="best worlds to print (5)")
-    sc.add_argument("--out", type=Path, help="folder for scores.csv (default: the results')")
+    add_out_flag(sc, "folder for scores.csv (default: the results')")
     sc.set_defaults(func=cmd_score)
 
     app = sub.add_parser("app", help="serve the Solara app")

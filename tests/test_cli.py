@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import subprocess
@@ -174,3 +175,50 @@ def test_module_entry_point_exists():
     assert Path(sys.executable).exists()
     result = subprocess.run([*FORAGE, "--help"], capture_output=True, text=True, check=False)
     assert result.returncode == 0 and "reproduce" in result.stdout
+
+
+def _scenario_actions(parser):
+    """Every subcommand's scenario flags: (subcommand, flag, argparse action)."""
+    from swarm_forage.cli import SCENARIO_FLAGS
+
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    for command, subparser in sub.choices.items():
+        chosen = subparser.get_default("scenario_flags") or ()
+        for action in subparser._actions:
+            for option in action.option_strings:
+                flag = option.removeprefix("--")
+                if flag in SCENARIO_FLAGS and SCENARIO_FLAGS[flag] in chosen:
+                    yield command, flag, action
+
+
+def test_scenario_flags_say_what_their_declarations_say():
+    from swarm_forage.cli import SCENARIO_FLAGS, build_parser
+    from swarm_forage.model.scenario import PARAMETERS
+
+    seen = set()
+    for command, flag, action in _scenario_actions(build_parser()):
+        param = PARAMETERS[SCENARIO_FLAGS[flag]]
+        default = param.none_means if param.default is None else param.default
+        assert action.help == f"{param.doc} (default: {default})".replace("%", "%%")
+        assert action.default is None  # a flag not typed leaves --param and the world be
+        assert action.type is param.kind
+        seen.add((command, flag))
+    # record's --runs picks the runs to film: not the scenario's --runs
+    assert ("record", "runs") not in seen
+    assert {("run", f) for f in SCENARIO_FLAGS} <= seen
+    assert {("reproduce", "steps"), ("record", "steps"), ("record", "policy")} <= seen
+
+
+def test_steps_sets_steps_per_run_and_a_flag_beats_param(monkeypatch):
+    import swarm_forage.experiments.runner as runner
+
+    seen = {}
+
+    def fake_run_set(params, seed, engine, out, plugins, events):
+        seen.update(params, seed=seed)
+        raise KeyboardInterrupt  # stop before any work: only the parsing is under test
+
+    monkeypatch.setattr(runner, "run_set", fake_run_set)
+    args = ["run", "--steps", "77", "--param", "steps_per_run=5", "--param", "runs=3"]
+    assert main([*args, "--seed", "4"]) == 130
+    assert seen == {"steps_per_run": 77, "runs": 3, "seed": 4}
