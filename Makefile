@@ -24,7 +24,7 @@ PYTHON ?= $(shell $(find_python))
 
 help:
 	@echo "make test        install into .venv and run the tests (what CI runs)"
-	@echo "make reproduce   run the paper's protocol and write data/results/reproduce/"
+	@echo "make reproduce   run the paper's protocol and write results/reproduce/"
 	@echo "make app         serve the Solara app on http://localhost:8765"
 	@echo "make bench       speed of the Mesa driver and the compiled kernel"
 	@echo "make lint        ruff check and ruff format --check"

@@ -6,7 +6,7 @@ the set's ``Sim`` record, the observation spaces, the Generator's handle and the
 environments only add their protocol (whose turn it is, what to return).
 
 An episode is one run of the paper's protocol, and the episodes between two seeded resets are
-one set: the set's clock and the states visited in earlier runs (``cumulative_exploration``)
+one set: the set's clock and the states visited in earlier runs (``explored_states_cumulative``)
 carry on from episode to episode, as they do from run to run in ``ForagingModel``.
 """
 

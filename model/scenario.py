@@ -3,8 +3,8 @@
 Names are public: the same in ``ForagingModel(...)`` keywords, ``mesa.batch_run`` parameter
 dicts, ``forage run --param key=value``, sweep files and the app. Each is declared once, as a
 ``model.params.Param``: the scenario's own in ``SCENARIO_PARAMS`` below, each policy's in its
-file (``PARAMS``). Defaults follow the paper and, where it is silent, ``MODEL-NOTES.md`` (marked
-*assumption* in ``docs/model.md``).
+file (``PARAMS``). Defaults follow the paper and, where it is silent, the assumptions of
+``docs/model.md`` (each marked *assumption* there, and cited by number in a ``Param``'s source).
 """
 
 from __future__ import annotations

@@ -30,7 +30,7 @@ def text() -> str:
         "",
         "Generated from the declarations by `python tools/reference.py`; do not edit by hand.",
         "Every name works as a `ForagingModel(...)` keyword, in `mesa.batch_run` parameter",
-        "dicts, as `forage --param name=value`, in sweep files and in the app.",
+        "dicts, as `forage run --param name=value`, in sweep files and in the app.",
         "",
         "## The scenario's parameters",
         "",
