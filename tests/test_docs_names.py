@@ -45,35 +45,9 @@ SCRIPTS = ["tools", "benchmarks", "examples"]
 # Words the docs put in backticks that are none of the project's names, each with why it is
 # not one. Keep this short: a column or parameter name never belongs here.
 OTHER_WORDS = {
-    "rng": "Mesa's seed keyword (ForagingModel(rng=...)) and batch_run's column",
+    "rng": "Mesa's seed keyword (ForagingModel(rng=...)) and a column of batch_run's rows",
     "batch_run": "mesa.batch_run",
-    "number_processes": "an argument of mesa.batch_run",
     "data_collection_period": "an argument of mesa.batch_run",
-    "max_steps": "an argument of mesa.batch_run",
-    "running": "Mesa's Model.running",
-    "synchronous": "SQLite's PRAGMA synchronous",
-    "lbforaging": "the level-based foraging package benchmarks/env_speed.py compares against",
-    "lint": "make lint",
-    "ansi": "a PettingZoo render mode",
-    "human": "a PettingZoo render mode",
-    "rgb_array": "a PettingZoo render mode",
-    "fixed": "a value of puck_placement",
-    "random": "a value of puck_placement",
-    "all": "a value of repulsion_scope",
-    "searching": "a value of repulsion_scope",
-    "kernel": "a value of --engine",
-    "mesa": "a value of --engine, and the Mesa package",
-    "literal": "a shipped world",
-    "calibrated": "a shipped world",
-    "default": "a shipped map",
-    "second": "a shipped map",
-    "tiny": "a shipped sweep file",
-    "none": "a value of --overlay",
-    "visited": "a value of --overlay",
-    "tabu": "a value of --overlay",
-    "local": "a value of the environments' observation keyword",
-    "pytest": "the test runner",
-    "cosmic_ray": "the mutation tester",
     "read.csv": "R's function that reads a CSV",
     "__pycache__": "Python's folder of compiled files, where numba caches too",
     "robot_0": "an agent's name in the environments (robot_<k>)",
@@ -164,6 +138,21 @@ def _example_names() -> set[str]:
     return names
 
 
+def _values() -> set[str]:
+    """Values the docs may name as words: a text parameter's choices, the engines, overlays,
+    policies, and the shipped maps, worlds and sweep files (by name)."""
+    from swarm_forage.agents.policies import REGISTRY
+    from swarm_forage.cli import ENGINES
+    from swarm_forage.model.scenario import PARAMETERS
+    from swarm_forage.visualization.overlays import OVERLAYS
+
+    shipped = {
+        p.stem for kind in ("maps", "worlds", "sweeps") for p in (ROOT / "data" / kind).iterdir()
+    }
+    choices = {c for p in PARAMETERS.values() for c in p.choices}
+    return {*choices, *ENGINES, *OVERLAYS, *REGISTRY, *shipped}
+
+
 @cache
 def known_names() -> frozenset[str]:
     from swarm_forage.experiments.tables import run_columns
@@ -178,6 +167,7 @@ def known_names() -> frozenset[str]:
             *_store_columns(),
             *_code_names(),
             *_example_names(),
+            *_values(),
             *OTHER_WORDS,
         }
     )
