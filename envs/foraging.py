@@ -43,15 +43,9 @@ import numpy as np
 from pettingzoo import AECEnv
 
 from swarm_forage.envs import steps
+from swarm_forage.envs.options import METADATA, EnvOptions, with_options
 from swarm_forage.envs.task import EVENTS, OnTask, Task
 from swarm_forage.errors import UsageError
-
-METADATA = {
-    "name": "foraging_v0",
-    "render_modes": ["human", "rgb_array", "ansi"],
-    "render_fps": 10,
-    "is_parallelizable": True,
-}
 
 
 def action_value(agent: str, action: Any) -> int:
@@ -75,33 +69,21 @@ def action_value(agent: str, action: Any) -> int:
 class ForagingEnv(OnTask, AECEnv):
     """The paper's foraging task, robot by robot (``foraging_v0.env()``).
 
-    Keywords: ``observation`` (``"state"``: the paper's (x, z, G) as a ``MultiDiscrete``;
-    ``"local"``: an egocentric ``view`` x ``view`` window of walls, pucks, other robots and home,
-    and G, as a ``Box`` of shape (5, view, view)); ``repulsion`` (default True, as in the paper);
-    ``max_cycles`` (rounds per episode, PettingZoo's name for ``steps_per_run / move_steps``);
-    ``defer_selection`` (see the module's doc); ``render_mode``; and every model parameter by
-    its name (``ForagingScenario``: ``robots``, ``pucks``, ``map``, ``puck_placement``, the
-    rewards, ``steps_per_run``, ``move_steps``...).
+    Keywords: ``defer_selection`` (see the module's doc), the environments' own
+    (``envs.options.EnvOptions``: ``render_mode``, ``observation``, ...), and every model
+    parameter by its name (``ForagingScenario``: ``robots``, ``pucks``, ``map``,
+    ``puck_placement``, the rewards, ``steps_per_run``, ``move_steps``...).
     """
 
     metadata = METADATA
 
-    def __init__(
-        self,
-        render_mode: str | None = None,
-        observation: str = "state",
-        view: int = 7,
-        repulsion: bool = True,
-        max_cycles: int | None = None,
-        defer_selection: bool = False,
-        **params: Any,
-    ) -> None:
+    @with_options
+    def __init__(self, defer_selection: bool = False, **keywords: Any) -> None:
         super().__init__()
-        if render_mode is not None and render_mode not in METADATA["render_modes"]:
-            modes = ", ".join(METADATA["render_modes"])
-            raise UsageError(f"render_mode must be one of {modes} or None, not {render_mode!r}")
-        self.render_mode = render_mode
-        self.task = Task(observation, view, repulsion, max_cycles, **params)
+        options, params = EnvOptions.take(keywords)
+        observation = options.observation
+        self.render_mode = options.render_mode
+        self.task = Task(options, **params)
         self.scenario = self.task.scenario
         self.possible_agents = list(self.task.agents)
         self._index = {agent: i for i, agent in enumerate(self.possible_agents)}

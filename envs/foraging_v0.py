@@ -9,15 +9,16 @@
         action = None if termination or truncation else env.action_space(agent).sample()
         env.step(action)
 
-Keywords: ``observation`` (``"state"`` or ``"local"``), ``view``, ``repulsion``, ``max_cycles``,
-``render_mode`` and every model parameter by name (see ``envs.foraging.ForagingEnv``).
+Keywords: the environments' own (``envs.options.EnvOptions``) and every model parameter by
+name (``ForagingScenario``).
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-from swarm_forage.envs.foraging import METADATA, ForagingEnv
+from swarm_forage.envs.foraging import ForagingEnv
+from swarm_forage.envs.options import METADATA
 from swarm_forage.envs.parallel import ForagingParallelEnv
 
 raw_env = ForagingEnv

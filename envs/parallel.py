@@ -22,7 +22,8 @@ import numpy as np
 from pettingzoo import ParallelEnv
 
 from swarm_forage.envs import steps
-from swarm_forage.envs.foraging import METADATA, action_value
+from swarm_forage.envs.foraging import action_value
+from swarm_forage.envs.options import METADATA, EnvOptions, with_options
 from swarm_forage.envs.task import EVENTS, OnTask, Task
 from swarm_forage.errors import UsageError
 
@@ -30,25 +31,17 @@ from swarm_forage.errors import UsageError
 class ForagingParallelEnv(OnTask, ParallelEnv):
     """The paper's foraging task, every robot's action per round at once.
 
-    Takes the keywords of ``envs.foraging.ForagingEnv``.
+    Takes the environments' own keywords (``envs.options.EnvOptions``) and every model
+    parameter by name.
     """
 
     metadata = METADATA
 
-    def __init__(
-        self,
-        render_mode: str | None = None,
-        observation: str = "state",
-        view: int = 7,
-        repulsion: bool = True,
-        max_cycles: int | None = None,
-        **params: Any,
-    ) -> None:
-        if render_mode is not None and render_mode not in METADATA["render_modes"]:
-            modes = ", ".join(METADATA["render_modes"])
-            raise UsageError(f"render_mode must be one of {modes} or None, not {render_mode!r}")
-        self.render_mode = render_mode
-        self.task = Task(observation, view, repulsion, max_cycles, **params)
+    @with_options
+    def __init__(self, **keywords: Any) -> None:
+        options, params = EnvOptions.take(keywords)
+        self.render_mode = options.render_mode
+        self.task = Task(options, **params)
         self.scenario = self.task.scenario
         self.possible_agents = list(self.task.agents)
         self.observation_spaces = {a: self.task.observation_space() for a in self.possible_agents}

@@ -19,7 +19,8 @@ from typing import Any, ClassVar
 import gymnasium
 import numpy as np
 
-from swarm_forage.envs.foraging import METADATA, ForagingEnv
+from swarm_forage.envs.foraging import ForagingEnv
+from swarm_forage.envs.options import METADATA, with_options
 from swarm_forage.envs.policy_agent import PolicyAgent
 from swarm_forage.errors import UsageError
 
@@ -29,8 +30,9 @@ LEARNER = "robot_0"
 class SingleRobotEnv(gymnasium.Env):
     """``robot_0`` learns; the other robots play the built-in policy ``others``.
 
-    Takes the keywords of ``envs.foraging.ForagingEnv`` (every model parameter by name; the
-    others' policy parameters too, e.g. ``epsilon=0.1`` for ``others="epsilon-greedy"``).
+    Takes the environments' own keywords (``envs.options.EnvOptions``) and every model
+    parameter by name (the others' policy parameters too, e.g. ``epsilon=0.1`` for
+    ``others="epsilon-greedy"``).
     """
 
     metadata: ClassVar[dict[str, Any]] = {
@@ -38,29 +40,12 @@ class SingleRobotEnv(gymnasium.Env):
         "render_fps": METADATA["render_fps"],
     }
 
-    def __init__(
-        self,
-        others: str = "fifo-list",
-        render_mode: str | None = None,
-        observation: str = "state",
-        view: int = 7,
-        repulsion: bool = True,
-        max_cycles: int | None = None,
-        **params: Any,
-    ) -> None:
-        if "policy" in params:
+    @with_options
+    def __init__(self, others: str = "fifo-list", **keywords: Any) -> None:
+        if "policy" in keywords:
             raise UsageError("name the other robots' policy with others=..., not policy=...")
-        self.aec = ForagingEnv(
-            render_mode,
-            observation,
-            view,
-            repulsion,
-            max_cycles,
-            defer_selection=True,
-            policy=others,
-            **params,
-        )
-        self.render_mode = render_mode
+        self.aec = ForagingEnv(defer_selection=True, policy=others, **keywords)
+        self.render_mode = self.aec.render_mode
         self.scenario = self.aec.scenario
         self.others = {
             agent: PolicyAgent(others, self.aec, agent)

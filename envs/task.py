@@ -20,6 +20,7 @@ from gymnasium.utils import seeding
 
 from swarm_forage.agents.policies import get_policy
 from swarm_forage.envs import steps
+from swarm_forage.envs.options import EnvOptions
 from swarm_forage.errors import UsageError
 from swarm_forage.model.kernel import engine
 from swarm_forage.model.metrics import METRICS
@@ -28,7 +29,6 @@ from swarm_forage.model.scenario import PARAMETERS, ForagingScenario, layout
 from swarm_forage.model.state import RUN, STARTED, Sim, allocate
 from swarm_forage.visualization.render import Renderer
 
-OBSERVATIONS = ("state", "local")
 #: What a move did, by ``model.rules`` event code (``infos[agent]["event"]``).
 EVENTS = {MOVED: "moved", COLLIDED: "collided", PICKED: "picked", DEPOSITED: "deposited"}
 EVENT_CODES = {name: code for code, name in EVENTS.items()}
@@ -96,23 +96,10 @@ class Slab:
 class Task:
     """A scenario's world and state, observed and drawn; the environments' shared core."""
 
-    def __init__(
-        self,
-        observation: str = "state",
-        view: int = 7,
-        repulsion: bool = True,
-        max_cycles: int | None = None,
-        **params: Any,
-    ) -> None:
-        if observation not in OBSERVATIONS:
-            raise UsageError(
-                f"observation must be one of {', '.join(OBSERVATIONS)}, not {observation!r}"
-            )
-        if isinstance(view, bool) or not isinstance(view, int | np.integer):
-            raise UsageError(f"view must be an odd whole number of cells, not {view!r}")
-        if view < 3 or view % 2 == 0:
-            raise UsageError(f"view = {view} must be odd and at least 3 (the robot in the middle)")
-        self.scenario = scenario_for(params, repulsion, max_cycles)
+    def __init__(self, options: EnvOptions, **params: Any) -> None:
+        observation, view = options.observation, options.view  # checked by EnvOptions
+        self.options = options
+        self.scenario = scenario_for(params, options.repulsion, options.max_cycles)
         self.observation = observation
         self.view = int(view)
         self.layout = layout(self.scenario)

@@ -4,6 +4,7 @@ refuse bad input with one clear sentence, and always observe inside their spaces
 from __future__ import annotations
 
 import functools
+import inspect
 import warnings
 
 import gymnasium
@@ -293,3 +294,28 @@ def test_policy_agents_refuse_what_is_not_theirs():
     if env.agent_selection != "robot_0":
         with pytest.raises(UsageError, match="turn, not robot_0's"):
             agent.play(env)
+
+
+CONSTRUCTORS = [foraging_v0.env, foraging_v0.parallel_env, SingleRobotEnv]
+
+
+@pytest.mark.parametrize("make", CONSTRUCTORS, ids=["aec", "parallel", "single"])
+def test_every_environment_takes_the_same_options_and_shows_them(make):
+    from dataclasses import fields
+
+    from swarm_forage.envs.options import EnvOptions
+
+    target = make if isinstance(make, type) else type(make())
+    shown = inspect.signature(target).parameters
+    for field in fields(EnvOptions):
+        assert shown[field.name].default == field.default, field.name
+    given = {"render_mode": "ansi", "observation": "local", "view": 5, "repulsion": False}
+    env = make(**given, max_cycles=20, robots=2)
+    task = (env.aec if isinstance(env, SingleRobotEnv) else env).task
+    assert task.options == EnvOptions(**given, max_cycles=20)
+    assert env.render_mode == "ansi" and task.view == 5 and task.robots == 2
+    assert task.scenario.repulsion_mm == 0 and task.scenario.steps_per_run == 20
+    with pytest.raises(UsageError, match="view = 4 must be odd"):
+        make(observation="local", view=4)
+    with pytest.raises(UsageError, match="render_mode must be one of"):
+        make(render_mode="window")
