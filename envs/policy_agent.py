@@ -36,22 +36,20 @@ from swarm_forage.model.metrics import METRICS
 from swarm_forage.model.scenario import SCENARIO_PARAMS, ForagingScenario, layout
 from swarm_forage.model.state import Move, Robot, Sight, allocate
 
-#: Scenario parameters that are the learner's own: the rest belong to the environment.
-LEARNER_PARAMS = ("alpha", "gamma", "global_t")
-
 
 class PolicyAgent:
     """Robot ``agent`` of ``env`` learning with the built-in (or registered) ``policy``.
 
-    ``params`` are the learner's: ``alpha``, ``gamma``, ``global_t`` and the policy's own (e.g.
-    ``epsilon``); the others default to the environment's scenario.
+    ``params`` are the learner's: the scenario parameters declared ``learner`` (``alpha``,
+    ``gamma``, ``global_t``) and the policy's own (e.g. ``epsilon``); the others default to the
+    environment's scenario.
     """
 
     def __init__(self, policy: str, env: Any, agent: str, **params: Any) -> None:
         raw = env.unwrapped
         if agent not in raw.possible_agents:
             raise UsageError(f"{agent!r} is not an agent of this environment")
-        world = {p.name for p in SCENARIO_PARAMS} - set(LEARNER_PARAMS) - {"policy"}
+        world = {p.name for p in SCENARIO_PARAMS if not p.learner} - {"policy"}
         theirs = sorted(world & set(params))
         if theirs:
             raise UsageError(f"{theirs[0]} is the environment's parameter, not the learner's")

@@ -24,6 +24,11 @@ class Param:
     ``choices`` lists the values a text parameter may take; ``optional`` lets it be ``None``
     (``none_means`` says what that stands for). ``source`` is where the value comes from: an
     equation or section of the paper, or an assumption of ``docs/model.md``.
+
+    ``learner``: the scenario parameter belongs to a robot's learning (the Q-update's rate and
+    discount, its clock), not to the world the robots share, so that a learner of its own in
+    the RL environments (``envs.policy_agent.PolicyAgent``) may set it for itself. A policy's
+    own parameters (its ``PARAMS``) are always the learner's.
     """
 
     name: str
@@ -39,6 +44,7 @@ class Param:
     choices: tuple[str, ...] = ()
     optional: bool = False
     none_means: str = ""
+    learner: bool = False
     extra: dict[str, Any] = field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self) -> None:

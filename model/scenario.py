@@ -103,6 +103,7 @@ SCENARIO_PARAMS: tuple[Param, ...] = (
         low=0.0,
         high=1.0,
         low_open=True,
+        learner=True,
     ),
     Param(
         "gamma",
@@ -114,6 +115,7 @@ SCENARIO_PARAMS: tuple[Param, ...] = (
         low=0.0,
         high=1.0,
         high_open=True,
+        learner=True,
     ),
     Param(
         "global_t",
@@ -122,6 +124,7 @@ SCENARIO_PARAMS: tuple[Param, ...] = (
         "global clock",
         "the clock t of eq. (6) counts the set's time-steps, not the run's",
         "not given (assumption A18)",
+        learner=True,
     ),
     Param(
         "repulsion_mm",

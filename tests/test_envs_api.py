@@ -319,3 +319,22 @@ def test_every_environment_takes_the_same_options_and_shows_them(make):
         make(observation="local", view=4)
     with pytest.raises(UsageError, match="render_mode must be one of"):
         make(render_mode="window")
+
+
+def test_a_policy_agent_sets_the_learners_parameters_and_no_others():
+    from swarm_forage.model.scenario import SCENARIO_PARAMS
+
+    learner = {p.name for p in SCENARIO_PARAMS if p.learner}
+    assert learner == {"alpha", "gamma", "global_t"}  # the Q-update's and its clock's
+    env = foraging_v0.env()
+    for param in SCENARIO_PARAMS:
+        if param.name == "policy":
+            continue  # PolicyAgent's own first argument
+        value = {"map": "default"}.get(param.name, param.default)
+        if param.learner:
+            agent = PolicyAgent("greedy", env, "robot_0", **{param.name: value})
+            assert getattr(agent.scenario, param.name) == value
+        else:
+            with pytest.raises(UsageError, match=f"{param.name} is the environment's parameter"):
+                PolicyAgent("greedy", env, "robot_0", **{param.name: value})
+    assert PolicyAgent("greedy", env, "robot_0", alpha=0.3).scenario.alpha == 0.3
