@@ -313,3 +313,23 @@ def test_settings_validation() -> None:
     assert problem({**SMALL, "n0": 20}) == "n0 = 20 must lie in [n_min, n_max] = [2, 15]"
     assert build_scenario({**SMALL, "seed": " 5 "}).rng == 5
     assert problem({**SMALL, "seed": "x"}) == "seed = 'x' is not an integer"
+
+
+def test_the_sliders_span_what_the_declarations_allow(app: Rendered) -> None:
+    from swarm_forage.model.scenario import PARAMETERS
+    from swarm_forage.visualization.controls import SLIDER_MAX, SLIDERS, slider_range
+
+    sliders = {w.label.split(":")[0]: w for w in app.rc.find(v.Slider).widgets}
+    for name in SLIDERS:
+        param = PARAMETERS[name]
+        low, high = slider_range(name)
+        widget = sliders[param.label]
+        assert (widget.min, widget.max) == (low, high), name
+        assert widget.v_model == SMALL[name]
+        for end in (low, high):
+            param.check(end)  # both ends are values the model takes
+        if param.high is None:
+            assert high == SLIDER_MAX[name]
+        else:  # a declared bound is the slider's, an open one a step inside
+            assert high == param.high or (param.high_open and high < param.high)
+    assert slider_range("alpha") == (0.01, 1.0) and slider_range("gamma") == (0.0, 0.99)

@@ -18,6 +18,14 @@ from swarm_forage.visualization.session import AppModel, map_names, problem, wor
 WORLD_LAYOUT = "(the world's layout)"
 #: the choices of "steps per frame": 1 to 1,000 rounds between two pictures
 STEPS_PER_FRAME = (1, 2, 5, 10, 20, 50, 100, 200, 500, 1000)
+#: the parameters set with a slider; each slider's ends, label and value come from the
+#: parameter's declaration (``Param``): see ``slider_range``
+SLIDERS = ("robots", "pucks", "alpha", "gamma")
+#: a slider's top for a parameter declared without an upper bound: what fits the app's arena
+#: and pace, not a limit of the model (larger counts work from code and the command line)
+SLIDER_MAX = {"robots": 10, "pucks": 30}
+#: the float sliders' step; an open bound (alpha > 0, gamma < 1) stays one step inside
+SLIDER_STEP = 0.01
 
 
 @solara.component
@@ -107,6 +115,40 @@ def ViewCard(model: solara.Reactive[AppModel], view: solara.Reactive[View]) -> N
             )
 
 
+def slider_range(name: str) -> tuple[float, float]:
+    """A slider's ends: the declared bounds (one step inside an open one), or ``SLIDER_MAX``."""
+    param = PARAMETERS[name]
+    step = 1 if param.kind is int else SLIDER_STEP
+    if param.low is None:
+        raise ValueError(f"{name} is declared without a lower bound: no slider can show it")
+    low = param.low + (step if param.low_open else 0)
+    if param.high is not None:
+        high = param.high - (step if param.high_open else 0)
+    elif name in SLIDER_MAX:
+        high = SLIDER_MAX[name]
+    else:
+        raise ValueError(f"{name} is declared without an upper bound: give it a SLIDER_MAX")
+    return low, high
+
+
+def _slider(name: str, value: Any, on_value: Callable[[Any], None]) -> None:
+    param = PARAMETERS[name]
+    low, high = slider_range(name)
+    if param.kind is int:
+        solara.SliderInt(
+            f"{param.label}: {value}", value=value, min=low, max=high, on_value=on_value
+        )
+    else:
+        solara.SliderFloat(
+            f"{param.label}: {value:.2f}",
+            value=value,
+            min=low,
+            max=high,
+            step=SLIDER_STEP,
+            on_value=on_value,
+        )
+
+
 def _key(label: str) -> str:
     return next(k for k, text in OVERLAYS.items() if text == label)
 
@@ -160,19 +202,8 @@ def ScenarioCard(settings: solara.Reactive[dict[str, Any]]) -> None:
             value=values["map"] or WORLD_LAYOUT,
             on_value=lambda m: setter("map")(None if m == WORLD_LAYOUT else m),
         )
-        for name, top in (("robots", 10), ("pucks", 30)):
-            solara.SliderInt(
-                f"{name}: {values[name]}", value=values[name], min=1, max=top, on_value=setter(name)
-            )
-        for name, low, top in (("alpha", 0.01, 1.0), ("gamma", 0.0, 0.99)):
-            solara.SliderFloat(
-                f"{PARAMETERS[name].label}: {values[name]:.2f}",
-                value=values[name],
-                min=low,
-                max=top,
-                step=0.01,
-                on_value=setter(name),
-            )
+        for name in SLIDERS:
+            _slider(name, values[name], setter(name))
         for name in ("steps_per_run", "runs"):
             _number(name, values[name], setter(name))
         solara.InputText("seed", value=str(values["seed"]), on_value=setter("seed"))
