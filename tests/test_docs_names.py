@@ -18,6 +18,13 @@ what keeps them from drifting again. Each backticked token is classified:
   and resolves, attribute by attribute;
 - a path (``model/rules.py``, ``data/worlds/*.toml``): exists in the tree, or is a file the
   commands write (its name is a string in the package's code), or a folder under ``results/``.
+- a class or constant (``ForagingModel``, ``NORTH``): the project's, or Mesa's, Gymnasium's
+  spaces', numpy.random's or PettingZoo's;
+- a kebab-case word (``fifo-list``): a policy, overlay, shipped map, world or sweep, or a choice
+  of a text parameter;
+- a setting (``cell_mm = 50``, ``repulsion=False``): a parameter's value must be one the
+  parameter takes; any other name must exist;
+- a column pattern (``penalty_*``, ``<metric>_mean``): some column matches it.
 
 Anything else (``fifo-list``, ``0.1``, ``Discrete(4)``, ``make test``) is prose, not checked.
 """
@@ -49,10 +56,13 @@ OTHER_WORDS = {
     "batch_run": "mesa.batch_run",
     "data_collection_period": "an argument of mesa.batch_run",
     "read.csv": "R's function that reads a CSV",
+    "synchronous": "SQLite's PRAGMA synchronous (the store's durability)",
     "__pycache__": "Python's folder of compiled files, where numba caches too",
     "robot_0": "an agent's name in the environments (robot_<k>)",
     "my_policies.py": "the file the README's plugin example asks the reader to write",
 }
+# What the synopses write for a value the reader supplies.
+PLACEHOLDERS = {"FILE", "DIR", "OUT", "ADDR", "SPEC", "N"}
 # Flags the docs name that belong to other programs' command lines.
 OTHER_FLAGS = {
     "--nworkers": "dask worker's (docs/sweeps.md, Dask)",
@@ -292,6 +302,59 @@ def problem(token: str, columns: bool = False) -> str | None:
         return path_problem(token)
     if DOTTED.fullmatch(token):
         return dotted_problem(token.removesuffix("()"))
+    if token in PLACEHOLDERS:
+        return None
+    if CLASS_LIKE.fullmatch(token):
+        return None if token in known_names() | outside_names() else f"{token}: no such name"
+    if KEBAB.fullmatch(token):
+        return None if token in _values() else f"{token}: no such policy, world, map or value"
+    setting = SETTING.fullmatch(token)
+    if setting:
+        return setting_problem(*setting.groups())
+    pattern = PATTERN.fullmatch(token)
+    if pattern:  # penalty_*, <metric>_mean: some column must match
+        glob = re.escape(token).replace(r"\*", r"\w+").replace(re.escape("<metric>"), r"\w+")
+        matched = any(re.fullmatch(glob, c) for c in column_names())
+        return None if matched else f"{token}: no column matches"
+    return None
+
+
+# ``ForagingModel``, ``NORTH``: a class or constant (single letters are the maps' and the
+# equations' symbols, not names)
+CLASS_LIKE = re.compile(r"[A-Z][A-Za-z0-9_]+")
+KEBAB = re.compile(r"[a-z]+(-[a-z0-9]+)+")  # fifo-list, max-q-0
+# cell_mm = 50, repulsion=False, observation="local" (not an equation: its right side is a value)
+SETTING = re.compile(r"([a-z_][a-z0-9_]*) ?= ?([\w.+-]+|\"[^\"]*\"|'[^']*')")
+PATTERN = re.compile(r"[a-z_<>]*(\*|<metric>)[a-z0-9_<>*]*")
+
+
+@cache
+def outside_names() -> frozenset[str]:
+    """Class and constant names of the libraries the docs talk about (Mesa, Gymnasium's
+    spaces, numpy's random, PettingZoo)."""
+    import gymnasium.spaces
+    import mesa
+    import mesa.discrete_space
+    import numpy.random
+    import pettingzoo
+
+    modules = (mesa, mesa.discrete_space, gymnasium.spaces, numpy.random, pettingzoo)
+    return frozenset(name for module in modules for name in dir(module))
+
+
+def setting_problem(name: str, value: str) -> str | None:
+    """``name = value``: a parameter's value must be one it takes; another name must exist."""
+    from swarm_forage.model.scenario import PARAMETERS
+
+    if name not in PARAMETERS:
+        return None if name in known_names() else f"{name}: no such name"
+    text = value.strip().strip("'\"")
+    if text in ("...", "N"):
+        return None  # a placeholder
+    try:
+        PARAMETERS[name].check(PARAMETERS[name].coerce(text))
+    except ValueError as err:
+        return f"{name} = {value}: {err}"
     return None
 
 
@@ -387,6 +450,12 @@ def test_every_backticked_name_exists(doc):
         ("docs/MODEL-NOTES.md", False),
         ("swarm_forage.envs.policy_agent.LEARNERS", False),
         ("model.rules.SIDEWAYS", False),
+        ("ForagingWorld", False),
+        ("fifo-lists", False),
+        ("cell_mm = 0", False),  # a parameter's value the model refuses
+        ('puck_placement = "scattered"', False),
+        ("bonus_*", False),
+        ("<metric>_median", False),
     ],
 )
 def test_the_check_refuses_names_that_do_not_exist(token, columns):
