@@ -335,11 +335,11 @@ def build_parser() -> argparse.ArgumentParser:
     sc.add_argument(
         "--against", type=Path, help="the reference table (default: the paper's Table I)"
     )
-    sc.add_argument("--alpha", type=float, default=0.05, help="significance level (0.05)")
+    sc.add_argument("--alpha", type=float, default=0.05, help="significance level (%(default)s)")
     sc.add_argument(
-        "--settle", default="3,7", help="the range a policy's gauge should settle in (3,7)"
+        "--settle", default="3,7", help="the range a policy's gauge should settle in (%(default)s)"
     )
-    sc.add_argument("--top", type=int, default=5, help="best worlds to print (5)")
+    sc.add_argument("--top", type=int, default=5, help="best worlds to print (%(default)s)")
     add_out_flag(sc, "folder for scores.csv (default: the results')")
     sc.set_defaults(func=cmd_score)
 
