@@ -84,13 +84,13 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     from swarm_forage.experiments.reproduce import reproduce
 
     policies = [p for chunk in (args.policies or []) for p in chunk.split(",") if p]
-    # reproduce takes runs and steps as its preset's overrides (None: the preset's), and a
-    # policy list of its own, so those two flags are passed apart from the other parameters
-    params = scenario_params(args)
+    # --runs and --steps override reproduce's preset (None: the preset's, full or --quick), so
+    # they go apart from the parameters, which only --world joins
+    params = scenario_params(args, apart=("runs", "steps_per_run"))
     result = reproduce(
         sets=args.sets,
-        runs=params.pop("runs", None),
-        steps=params.pop("steps_per_run", None),
+        runs=args.runs,
+        steps=args.steps_per_run,
         policies=policies or None,
         seed=args.seed,
         workers=args.workers,
@@ -208,12 +208,13 @@ def add_scenario_flags(p: argparse.ArgumentParser, *flags: str) -> None:
     )
 
 
-def scenario_params(args: argparse.Namespace) -> dict[str, Any]:
-    """The parameters a command line sets: ``--param`` pairs, then the scenario flags given."""
+def scenario_params(args: argparse.Namespace, apart: Sequence[str] = ()) -> dict[str, Any]:
+    """The parameters a command line sets: ``--param`` pairs, then the scenario flags given
+    (but those of the parameters ``apart``, which the command reads itself)."""
     params = parse_params(args.param, args.plugin)
     for name in args.scenario_flags:
         value = getattr(args, name)
-        if value is not None:
+        if value is not None and name not in apart:
             params[name] = value
     return params
 

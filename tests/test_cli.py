@@ -222,3 +222,19 @@ def test_steps_sets_steps_per_run_and_a_flag_beats_param(monkeypatch):
     args = ["run", "--steps", "77", "--param", "steps_per_run=5", "--param", "runs=3"]
     assert main([*args, "--seed", "4"]) == 130
     assert seen == {"steps_per_run": 77, "runs": 3, "seed": 4}
+
+
+def test_reproduce_takes_runs_and_steps_as_its_presets_overrides(monkeypatch):
+    import swarm_forage.experiments.reproduce as reproduce
+
+    seen = {}
+
+    def fake_reproduce(**arguments):
+        seen.update(arguments)
+        raise KeyboardInterrupt  # stop before any work: only the parsing is under test
+
+    monkeypatch.setattr(reproduce, "reproduce", fake_reproduce)
+    args = ["reproduce", "--runs", "3", "--world", "calibrated", "--param", "alpha=0.2"]
+    assert main(args) == 130
+    assert (seen["runs"], seen["steps"], seen["seed"]) == (3, None, 2013)
+    assert seen["params"] == {"alpha": 0.2, "world": "calibrated"}
