@@ -6,7 +6,7 @@ the set's ``Sim`` record, the observation spaces, the Generator's handle and the
 environments only add their protocol (whose turn it is, what to return).
 
 An episode is one run of the paper's protocol, and the episodes between two seeded resets are
-one set: the set's clock and the states visited in earlier runs (``cumulative_exploration``)
+one set: the set's clock and the states visited in earlier runs (``explored_states_cumulative``)
 carry on from episode to episode, as they do from run to run in ``ForagingModel``.
 """
 
@@ -19,6 +19,7 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 
 from swarm_forage.envs import steps
+from swarm_forage.envs.options import EnvOptions
 from swarm_forage.errors import UsageError
 from swarm_forage.model.metrics import METRICS
 from swarm_forage.model.rules import ACTIONS, COLLIDED, DEPOSITED, MOVED, PICKED
@@ -27,7 +28,6 @@ from swarm_forage.model.setup import set_up
 from swarm_forage.model.state import RUN, STARTED, Sim
 from swarm_forage.visualization.render import Renderer
 
-OBSERVATIONS = ("state", "local")
 #: What a move did, by ``model.rules`` event code (``infos[agent]["event"]``).
 EVENTS = {MOVED: "moved", COLLIDED: "collided", PICKED: "picked", DEPOSITED: "deposited"}
 EVENT_CODES = {name: code for code, name in EVENTS.items()}
@@ -95,23 +95,10 @@ class Slab:
 class Task:
     """A scenario's world and state, observed and drawn; the environments' shared core."""
 
-    def __init__(
-        self,
-        observation: str = "state",
-        view: int = 7,
-        repulsion: bool = True,
-        max_cycles: int | None = None,
-        **params: Any,
-    ) -> None:
-        if observation not in OBSERVATIONS:
-            raise UsageError(
-                f"observation must be one of {', '.join(OBSERVATIONS)}, not {observation!r}"
-            )
-        if isinstance(view, bool) or not isinstance(view, int | np.integer):
-            raise UsageError(f"view must be an odd whole number of cells, not {view!r}")
-        if view < 3 or view % 2 == 0:
-            raise UsageError(f"view = {view} must be odd and at least 3 (the robot in the middle)")
-        self.scenario = scenario_for(params, repulsion, max_cycles)
+    def __init__(self, options: EnvOptions, **params: Any) -> None:
+        observation, view = options.observation, options.view  # checked by EnvOptions
+        self.options = options
+        self.scenario = scenario_for(params, options.repulsion, options.max_cycles)
         self.observation = observation
         self.view = int(view)
         opened = set_up(self.scenario)

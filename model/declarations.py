@@ -89,6 +89,7 @@ SCENARIO_PARAMS: tuple[Param, ...] = (
         low=0.0,
         high=1.0,
         low_open=True,
+        learner=True,
     ),
     Param(
         "gamma",
@@ -100,6 +101,7 @@ SCENARIO_PARAMS: tuple[Param, ...] = (
         low=0.0,
         high=1.0,
         high_open=True,
+        learner=True,
     ),
     Param(
         "global_t",
@@ -108,6 +110,7 @@ SCENARIO_PARAMS: tuple[Param, ...] = (
         "global clock",
         "the clock t of eq. (6) counts the set's time-steps, not the run's",
         "not given (assumption A18)",
+        learner=True,
     ),
     Param(
         "repulsion_mm",

@@ -3,8 +3,9 @@
 Names are public: the same in ``ForagingModel(...)`` keywords, ``mesa.batch_run`` parameter
 dicts, ``forage run --param key=value``, sweep files and the app. Each is declared once, as a
 ``model.params.Param``: the scenario's own in ``model.declarations``, each policy's in its file
-(``PARAMS``). Defaults follow the paper and, where it is silent, ``docs/model.md`` (marked
-*assumption* there). Where things are (the arena, start and puck cells) is ``model.layout``.
+(``PARAMS``). Defaults follow the paper and, where it is silent, the assumptions of
+``docs/model.md`` (each marked *assumption* there, and cited by number in a ``Param``'s source).
+Where things are (the arena, start and puck cells) is ``model.layout``.
 """
 
 from __future__ import annotations
