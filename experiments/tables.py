@@ -10,6 +10,7 @@ import math
 import platform
 import subprocess
 import sys
+from collections.abc import Callable, Iterable
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -17,6 +18,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from swarm_forage.errors import UsageError
 from swarm_forage.model.metrics import SET_METRICS, get_metric, metric_names, table_metrics
 from swarm_forage.model.scenario import PARAMETERS, ForagingScenario
 from swarm_forage.paths import data_file
@@ -24,6 +26,12 @@ from swarm_forage.paths import data_file
 ROOT = Path(__file__).resolve().parent.parent
 
 ID_COLUMNS = ("policy", "set", "run", "seed", "engine")
+#: The identifiers that are numbers: a set's results are grouped by ``set`` and ``seed`` and
+#: ordered by ``run``, so an empty or non-numeric one would misplace or drop rows silently.
+NUMBER_IDS = ("set", "seed", "run")
+#: Metrics whose cells may be empty in sound results: ``policy_gauge`` has no value for a
+#: policy that reports no gauge. Every other metric has a value in every run.
+MAY_BE_EMPTY = frozenset({"policy_gauge"})
 
 
 def param_columns() -> tuple[str, ...]:
@@ -74,6 +82,74 @@ def tidy_runs(
     return rows
 
 
+def source_columns(metrics: Iterable[str]) -> list[str]:
+    """The per-run columns ``metrics`` are computed from: a set metric's is its source."""
+    sources = {m.name: m.source for m in SET_METRICS}
+    return list(dict.fromkeys(sources.get(name, name) for name in metrics))
+
+
+def check_numbers(
+    frame: pd.DataFrame,
+    columns: Iterable[str],
+    where: str = "the results",
+    row: Callable[[Any], str] | None = None,
+) -> pd.DataFrame:
+    """``frame`` with every one of ``columns`` numeric, or a one-line ``UsageError``.
+
+    Refused: a missing column, and the first damaged cell (by row, then in ``columns`` order):
+    one that is not a number (a hand-edited ``x``), empty (a truncated row; allowed in the
+    columns of ``MAY_BE_EMPTY``) or infinite. The message names ``where`` (the file), the column
+    and ``row(label)``: where the row with that index label is in the file (default ``row N``,
+    the label + 1, as for a frame read from a CSV). Without this, a text cell ends in a
+    traceback from a mean, and an empty or infinite one is silently averaged over.
+
+    Text columns that all read as numbers come back converted; numeric ones are unchanged
+    (whole numbers stay whole, so an exported seed is not written as ``100.0``).
+    """
+    describe = row or _row_number
+    first: tuple[int, str, str] | None = None  # (position, column, what is wrong)
+    converted = {}
+    for column in columns:
+        if column not in frame:
+            raise UsageError(f"{where}: there is no {column!r} column")
+        values = frame[column]
+        if pd.api.types.is_numeric_dtype(values):
+            numbers = values
+        else:
+            numbers = pd.to_numeric(values, errors="coerce")
+            converted[column] = numbers
+        numeric = numbers.to_numpy(dtype=float, na_value=np.nan)
+        empty = values.isna().to_numpy()
+        problems = (
+            (~empty & np.isnan(numeric), "not a number"),
+            (empty if column not in MAY_BE_EMPTY else np.zeros_like(empty), "empty"),
+            (np.isinf(numeric), "infinite"),
+        )
+        for mask, what in problems:
+            hits = np.flatnonzero(mask)
+            if len(hits) and (first is None or hits[0] < first[0]):
+                first = (int(hits[0]), column, what)
+    if first is not None:
+        position, column, what = first
+        label = frame.index[position]
+        value = frame[column].iloc[position]
+        if what == "not a number":
+            text = repr(value)
+            if len(text) > 40:  # a whole damaged line can land in one cell
+                text = text[:36] + "...'"
+            detail = f": {text} is not a number"
+        elif what == "empty":
+            detail = " is empty"
+        else:
+            detail = f" is infinite ({value})"
+        raise UsageError(f"{where}: {describe(label)}, column {column!r}{detail}")
+    return frame.assign(**converted) if converted else frame
+
+
+def _row_number(label: Any) -> str:
+    return f"row {label + 1}" if isinstance(label, (int, np.integer)) else f"row {label!r}"
+
+
 def confidence_interval(values: np.ndarray, level: float = 0.95) -> tuple[float, float]:
     """Student-t interval of the mean; NaN when fewer than two values."""
     values = np.asarray(values, dtype=float)
@@ -91,9 +167,11 @@ def set_values(runs: pd.DataFrame, metrics: list[str]) -> pd.DataFrame:
     """One row per set (``set``, ``seed``): each metric's value for the whole set.
 
     A per-run metric's is its mean over the set's runs; a set metric's (``SET_METRICS``, e.g.
-    ``explored_states_set``) is its source's value at the set's last run.
+    ``explored_states_set``) is its source's value at the set's last run. A damaged cell
+    (``check_numbers``) is a ``UsageError``.
     """
     per_set = {m.name: m for m in SET_METRICS}
+    runs = check_numbers(runs, [*NUMBER_IDS, *source_columns(metrics)])
     groups = runs.sort_values("run").groupby(["set", "seed"], sort=True)
     out = pd.DataFrame(index=groups.size().index)
     for name in metrics:
@@ -112,11 +190,13 @@ def summarise(
     Runs within a set are not independent (they share a learning robot), so the interval is
     taken over set means: mean +- t(0.975, sets - 1) * sd(set means) / sqrt(sets). The mean of
     a per-run metric is over all runs (equal to the mean of set means when sets have equal
-    numbers of runs); a set metric's is over sets. ``metrics`` defaults to Table I's.
+    numbers of runs); a set metric's is over sets. ``metrics`` defaults to Table I's. A damaged
+    cell (``check_numbers``) is a ``UsageError``.
     """
     by = by or ["policy"]
     metrics = list(metrics or table_metrics())
     set_names = {m.name for m in SET_METRICS}
+    runs = check_numbers(runs, [*NUMBER_IDS, *source_columns(metrics)])
     out = []
     for key, group in runs.groupby(by, sort=False, dropna=False):
         key = key if isinstance(key, tuple) else (key,)

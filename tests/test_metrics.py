@@ -9,6 +9,7 @@ import pandas as pd
 import pytest
 
 from swarm_forage.agents.policies.fifo_list import SIZE
+from swarm_forage.errors import UsageError
 from swarm_forage.experiments.tables import set_values, summarise
 from swarm_forage.model import ForagingModel
 from swarm_forage.model import metrics as m
@@ -74,3 +75,31 @@ def test_a_set_metric_is_its_source_at_the_sets_last_run():
     table = summarise(runs, metrics=["explored_area_set", "pucks_home"])
     assert table["explored_area_set_mean"].iloc[0] == pytest.approx(0.85)
     assert table["pucks_home_mean"].iloc[0] == pytest.approx(3.5)
+
+
+@pytest.mark.parametrize(
+    ("cell", "says"),
+    [
+        ("x", "row 3, column 'pucks_home': 'x' is not a number"),
+        (None, "row 3, column 'pucks_home' is empty"),
+        (math.inf, "row 3, column 'pucks_home' is infinite (inf)"),
+    ],
+)
+def test_the_tables_refuse_a_damaged_metric_cell_in_one_line(cell, says):
+    # a library caller's frame: the same refusal as forage score's, without a file to name
+    runs = pd.DataFrame(
+        {
+            "policy": "p",
+            "set": [1, 1, 2],
+            "seed": [5, 5, 6],
+            "run": [1, 2, 1],
+            "pucks_home": pd.Series([1, 2, cell], dtype=object),
+        }
+    )
+    for table in (
+        lambda: set_values(runs, ["pucks_home"]),
+        lambda: summarise(runs, metrics=["pucks_home"]),
+    ):
+        with pytest.raises(UsageError) as refused:
+            table()
+        assert str(refused.value) == f"the results: {says}"
