@@ -19,10 +19,12 @@ Worlds are ranked by findings held, then mean tau, then median |log ratio|.
 
 from __future__ import annotations
 
+import csv
 import itertools
 import math
 import sqlite3
 import warnings
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -61,13 +63,21 @@ class Finding:
 # --- reading ---------------------------------------------------------------------------------
 
 
-def load_results(path: Path | str) -> pd.DataFrame:
+def load_results(path: Path | str, metrics: Sequence[str] = ()) -> pd.DataFrame:
     """Per-run rows from a ``forage reproduce`` or ``forage run`` folder, a sweep folder or a
-    CSV file; ``UsageError`` naming the problem otherwise."""
+    CSV file; ``UsageError`` naming the problem otherwise.
+
+    The file must hold runs, every column of ``_NEEDED`` and of ``metrics``, and in those that
+    are numbers (``set``, ``seed``, ``run``, ``metrics``) a finite number in every cell
+    (``tables.check_numbers``); the error names the file, the column and the row.
+    """
+    from swarm_forage.experiments.tables import NUMBER_IDS, check_numbers
+
     path = Path(path)
     if path.is_dir() and (path / "sweep.sqlite").is_file():
-        from swarm_forage.experiments.store import Store, StoreError
+        from swarm_forage.experiments.store import Store, StoreError, stored_run
 
+        source = path / "sweep.sqlite"
         try:
             store = Store(path)
             try:
@@ -75,48 +85,103 @@ def load_results(path: Path | str) -> pd.DataFrame:
             finally:
                 store.close()
         except (StoreError, sqlite3.Error) as err:
-            raise UsageError(f"cannot read {path / 'sweep.sqlite'}: {err}") from None
+            raise UsageError(f"cannot read {source}: {err}") from None
+        row = stored_run(frame)
     elif path.is_dir() and (path / "runs.csv").is_file():
-        frame = _read_csv(path / "runs.csv")
+        source = path / "runs.csv"
+        frame = _read_csv(source)
+        row = csv_row(source, frame)
     elif path.is_file():
-        frame = _read_csv(path)
+        source = path
+        frame = _read_csv(source)
+        row = csv_row(source, frame)
     else:
         raise UsageError(f"{path} holds no results (runs.csv or sweep.sqlite)")
     missing = [c for c in _NEEDED if c not in frame]
     if missing:
-        raise UsageError(f"{path}: the results have no {missing[0]!r} column")
+        raise UsageError(f"{source}: the results have no {missing[0]!r} column")
     if frame.empty:
-        raise UsageError(f"{path}: the results hold no runs")
-    _policy_names(frame, f"{path}: the results")
-    return frame
+        raise UsageError(f"{source}: the results hold no runs")
+    _policy_names(frame, f"{source}: the results", row)
+    missing = [c for c in metrics if c not in frame]
+    if missing:
+        raise UsageError(f"{source}: the results have no {missing[0]!r} column")
+    return check_numbers(frame, [*NUMBER_IDS, *metrics], str(source), row)
 
 
-def _policy_names(table: pd.DataFrame, what: str) -> None:
+def csv_row(path: Path, frame: pd.DataFrame) -> Callable[[Any], str]:
+    """Where a row of ``frame`` (read from the CSV ``path``) is in the file: ``line L (data
+    row N)``, N counting the rows after the header from 1.
+
+    The line is what an editor shows, but blank lines (skipped by ``read_csv``) and quoted
+    cells over several lines make it differ from N + 1; so the file is read again with the
+    ``csv`` module, once, when a row is asked for (only to report an error). If that reading
+    does not agree with ``read_csv`` on the number of rows, only the data row is given.
+    """
+    lines: list[int] | None = None
+
+    def describe(label: Any) -> str:
+        nonlocal lines
+        if lines is None:
+            lines = _record_lines(path)
+        position = frame.index.get_loc(label)
+        data_row = f"data row {position + 1}"
+        if len(lines) != len(frame):
+            return data_row
+        return f"line {lines[position]} ({data_row})"
+
+    return describe
+
+
+def _record_lines(path: Path) -> list[int]:
+    """The line on which each data row of the CSV ``path`` starts, blank lines left out as
+    ``read_csv`` leaves them; ``[]`` if the file cannot be read so."""
+    starts = []
+    try:
+        with open(path, encoding="utf-8-sig", newline="") as handle:
+            reader = csv.reader(handle)
+            end = 0
+            for record in reader:
+                start, end = end + 1, reader.line_num
+                if record and (len(record) > 1 or record[0].strip()):  # not a blank line
+                    starts.append(start)
+    except (OSError, UnicodeDecodeError, csv.Error):
+        return []
+    return starts[1:]  # the first is the header's
+
+
+def _policy_names(table: pd.DataFrame, what: str, row: Callable[[Any], str]) -> None:
     """Every row names its policy; names are compared as text."""
     unnamed = table.index[table["policy"].isna()]
     if len(unnamed):
-        raise UsageError(f"{what} have a row without a policy (row {unnamed[0] + 1})")
+        raise UsageError(f"{what} have a row without a policy, at {row(unnamed[0])}")
     table["policy"] = table["policy"].astype(str)
 
 
-def _read_csv(path: Path) -> pd.DataFrame:
+def _read_csv(path: Path, what: str = "") -> pd.DataFrame:
+    """The CSV ``path``, or a ``UsageError`` "cannot read ``what``" (default: PATH as CSV)."""
+    what = what or f"{path} as CSV"
+    # index_col=False: a first row with one cell too many must not turn the first column into
+    # the index (pandas' guess), which would shift every column and make row labels text.
     try:
-        return pd.read_csv(path)
-    except (OSError, UnicodeDecodeError, pd.errors.ParserError, pd.errors.EmptyDataError) as err:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", pd.errors.ParserWarning)  # cells dropped silently
+            return pd.read_csv(path, index_col=False)
+    except pd.errors.ParserWarning:
+        raise UsageError(f"cannot read {what}: a row has more cells than the header") from None
+    except pd.errors.EmptyDataError:
+        raise UsageError(f"cannot read {what}: the file is empty (not even a header)") from None
+    except (OSError, UnicodeDecodeError, pd.errors.ParserError) as err:
         reason = str(err).splitlines()[0] if str(err) else type(err).__name__
-        raise UsageError(f"cannot read {path} as CSV: {reason}") from None
+        raise UsageError(f"cannot read {what}: {reason}") from None
 
 
 def load_reference(path: Path | str | None) -> pd.DataFrame:
     """A published table: a ``policy`` column and one column per compared quantity."""
     source = data_file("paper_table1.csv") if path is None else Path(path)
-    try:
-        table = pd.read_csv(source)
-    except FileNotFoundError:
-        raise UsageError(f"reference table {path} not found") from None
-    except (OSError, UnicodeDecodeError, pd.errors.ParserError, pd.errors.EmptyDataError) as err:
-        reason = str(err).splitlines()[0] if str(err) else type(err).__name__
-        raise UsageError(f"cannot read the reference table {path}: {reason}") from None
+    if not source.exists():
+        raise UsageError(f"reference table {path} not found")
+    table = _read_csv(source, f"the reference table {path}")
     if "policy" not in table:
         raise UsageError(f"the reference table {path} has no 'policy' column")
     columns = [c for c in table.columns if c != "policy"]
@@ -125,7 +190,7 @@ def load_reference(path: Path | str | None) -> pd.DataFrame:
     for column in columns:
         if not pd.api.types.is_numeric_dtype(table[column]):
             raise UsageError(f"the reference table's column {column!r} is not numeric")
-    _policy_names(table, f"the reference table {path}")
+    _policy_names(table, f"the reference table {path}", csv_row(source, table))
     twice = table["policy"][table["policy"].duplicated()]
     if len(twice):
         raise UsageError(f"the reference table {path} lists policy {twice.iloc[0]!r} twice")
@@ -144,6 +209,13 @@ def candidates(column: str) -> list[str]:
             f"the reference column {column!r} is not a metric (known: {', '.join(known)})"
         )
     return found
+
+
+def scored_columns(reference: pd.DataFrame) -> list[str]:
+    """The results' columns a score of ``reference`` reads: every candidate's source column."""
+    from swarm_forage.experiments.tables import source_columns
+
+    return source_columns(name for column in reference.columns for name in candidates(column))
 
 
 def findings(reference: pd.DataFrame, policies: list[str]) -> list[Finding]:
@@ -233,11 +305,9 @@ def score(
     if len(policies) < 2:
         raise UsageError("scoring needs at least two policies in both the results and reference")
     ways = {column: candidates(column) for column in complete.columns}
-    for names in ways.values():
-        for name in names:
-            source = next((s.source for s in SET_METRICS if s.name == name), name)
-            if source not in runs:
-                raise UsageError(f"the results have no {source!r} column")
+    for source in scored_columns(complete):
+        if source not in runs:
+            raise UsageError(f"the results have no {source!r} column")
     claims = findings(complete, policies)
     by = world_columns(runs)
     rows = []
@@ -354,8 +424,8 @@ def score_command(
     """Score ``results`` against a published table and write ``scores.csv``."""
     from swarm_forage.experiments.output import prepare_out, write_atomic
 
-    runs = load_results(results)
-    reference = load_reference(against)
+    reference = load_reference(against)  # first: it says which metric columns are read
+    runs = load_results(results, scored_columns(reference))
     table = score(runs, reference, alpha=alpha, settle=settle)
     folder = prepare_out(out or (Path(results) if Path(results).is_dir() else Path.cwd()))
     write_atomic(folder / "scores.csv", lambda p: table.to_csv(p, index=False))

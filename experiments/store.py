@@ -18,7 +18,7 @@ from __future__ import annotations
 import json
 import socket
 import sqlite3
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from datetime import UTC, datetime
 from pathlib import Path
@@ -78,6 +78,17 @@ def _restore(frame: pd.DataFrame) -> pd.DataFrame:
         if param.kind is bool and name in frame:
             frame[name] = frame[name].astype(bool)
     return frame
+
+
+def stored_run(frame: pd.DataFrame) -> Callable[[Any], str]:
+    """Where a row of ``Store.runs()`` is in the database, for an error message: its run and
+    task (the key, shortened), the ``runs`` table's primary key."""
+
+    def describe(label: Any) -> str:
+        run, task = frame.at[label, "run"], frame.at[label, "task"]
+        return f"run {run} of task {str(task)[:12]}"
+
+    return describe
 
 
 def _ddl() -> str:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -94,7 +95,10 @@ def test_holm_adjusts_step_down():
         ("policy,pucks_home\nA,many\nB,2\n", "is not numeric"),
         # found by the fuzzer: a duplicated row made every lookup a Series (a traceback)
         ("policy,pucks_home,collisions\nA,1,8\nA,4,5\n", "lists policy 'A' twice"),
-        ("policy,pucks_home,collisions\nA,1,8\n,4,5\n", "have a row without a policy (row 2)"),
+        (
+            "policy,pucks_home,collisions\nA,1,8\n,4,5\n",
+            "have a row without a policy, at line 3 (data row 2)",
+        ),
     ],
 )
 def test_bad_reference_tables_get_one_line_and_exit_code_2(
@@ -119,7 +123,7 @@ def test_malformed_results_get_one_line_and_exit_code_2(tmp_path, capsys):
     runs.loc[3, "policy"] = None  # found by the fuzzer: a traceback (KeyError 'nan')
     runs.to_csv(bad, index=False)
     assert main(["score", str(bad)]) == 2
-    assert "have a row without a policy (row 4)" in capsys.readouterr().err
+    assert "have a row without a policy, at line 5 (data row 4)" in capsys.readouterr().err
 
 
 def test_score_writes_scores_csv_and_prints_the_best(tmp_path, capsys):
@@ -129,3 +133,94 @@ def test_score_writes_scores_csv_and_prints_the_best(tmp_path, capsys):
     table = pd.read_csv(tmp_path / "scores.csv")
     assert table["findings_held"].iloc[0] == 2
     assert "2/4 held" in capsys.readouterr().out
+
+
+# --- damaged results files (issue 20): one line naming the file, column and row; exit code 2 ---
+
+
+def score_lines(capsys, folder) -> tuple[int, list[str]]:
+    code = main(["score", str(folder), "--against", str(folder / "ref.csv")])
+    captured = capsys.readouterr()
+    assert "Traceback" not in captured.err
+    return code, captured.err.strip().splitlines()
+
+
+def damaged(tmp_path: Path, edit) -> Path:
+    """A results folder whose runs.csv is the sound one with ``edit`` applied to its lines
+    (no lines: an empty file, 0 bytes)."""
+    lines = edit(runs_frame().to_csv(index=False).splitlines())
+    (tmp_path / "runs.csv").write_text("".join(line + "\n" for line in lines))
+    (tmp_path / "ref.csv").write_text(REFERENCE)
+    return tmp_path
+
+
+def set_cell(lines: list[str], line: int, column: str, value: str) -> list[str]:
+    """``lines`` with the cell of ``column`` on (1-based) ``line`` replaced by ``value``."""
+    at = lines[0].split(",").index(column)
+    cells = lines[line - 1].split(",")
+    cells[at] = value
+    return [*lines[: line - 1], ",".join(cells), *lines[line:]]
+
+
+@pytest.mark.parametrize(
+    ("column", "value", "says"),
+    [
+        ("collisions", "x", ": 'x' is not a number"),  # the issue's hand-edited file
+        ("collisions", "", " is empty"),  # a cell lost
+        ("pucks_home", "inf", " is infinite (inf)"),
+        ("pucks_home", "1e309", " is infinite (inf)"),  # too large for a float
+        ("collisions", "-inf", " is infinite (-inf)"),
+        ("run", "two", ": 'two' is not a number"),  # the identifiers a set is grouped by
+        ("seed", "", " is empty"),
+    ],
+)
+def test_a_damaged_metric_cell_is_one_line_naming_file_column_and_row(
+    tmp_path, capsys, column, value, says
+):
+    folder = damaged(tmp_path, lambda lines: set_cell(lines, 8, column, value))
+    code, err = score_lines(capsys, folder)
+    assert code == 2
+    assert err == [
+        f"forage score: error: {folder / 'runs.csv'}: line 8 (data row 7), column {column!r}{says}"
+    ]
+
+
+def test_the_line_of_a_damaged_cell_counts_blank_lines_and_the_first_bad_row_is_named(
+    tmp_path, capsys
+):
+    def edit(lines):
+        lines = set_cell(set_cell(lines, 12, "collisions", "x"), 9, "pucks_home", "")
+        return [lines[0], "", *lines[1:5], "", *lines[5:]]  # two blank lines: +2 before line 9
+
+    code, err = score_lines(capsys, damaged(tmp_path, edit))
+    assert code == 2 and len(err) == 1
+    assert err[0].endswith("line 11 (data row 8), column 'pucks_home' is empty"), err
+
+
+@pytest.mark.parametrize(
+    ("edit", "says"),
+    [
+        (lambda lines: [line.rsplit(",", 1)[0] for line in lines], "have no 'collisions' column"),
+        (lambda lines: [line.split(",", 1)[1] for line in lines], "have no 'policy' column"),
+        (lambda lines: [], "the file is empty (not even a header)"),
+        (lambda lines: lines[:1], "the results hold no runs"),
+        (lambda lines: [lines[0], lines[1] + ",7", *lines[2:]], "more cells than the header"),
+    ],
+    ids=["missing metric column", "missing id column", "empty", "header only", "extra cell"],
+)
+def test_a_file_without_a_column_or_runs_is_one_line(tmp_path, capsys, edit, says):
+    folder = damaged(tmp_path, edit)
+    code, err = score_lines(capsys, folder)
+    assert code == 2 and len(err) == 1, err
+    assert err[0].startswith("forage score: error: ") and says in err[0], err
+    assert str(folder / "runs.csv") in err[0]
+    assert not (folder / "scores.csv").exists()
+
+
+def test_an_empty_policy_gauge_is_no_damage(tmp_path, capsys):
+    # policy_gauge is empty for every policy that reports no gauge (forage run writes it so)
+    runs = runs_frame().assign(policy_gauge=float("nan"))
+    runs.to_csv(tmp_path / "runs.csv", index=False)
+    (tmp_path / "ref.csv").write_text(REFERENCE)
+    code, err = score_lines(capsys, tmp_path)
+    assert code == 0, err
