@@ -26,12 +26,22 @@ import pandas as pd
 from swarm_forage.errors import UsageError
 from swarm_forage.experiments.output import prepare_out, write_atomic
 from swarm_forage.experiments.protocol import SetTask, default_workers, run_task, run_tasks
-from swarm_forage.experiments.store import FILENAME, LABEL_COLUMNS, Store, StoreError, now
+from swarm_forage.experiments.store import (
+    FILENAME,
+    LABEL_COLUMNS,
+    Store,
+    StoreError,
+    now,
+    stored_run,
+)
 from swarm_forage.experiments.sweepspec import Planned, SweepSpec, load_spec, sweep_source
 from swarm_forage.experiments.tables import (
+    NUMBER_IDS,
+    check_numbers,
     metric_columns,
     param_columns,
     run_columns,
+    source_columns,
     summarise,
 )
 from swarm_forage.paths import results_dir
@@ -316,6 +326,9 @@ def export_frame(folder: Path, per: str = "run") -> pd.DataFrame:
             store.close()
     except (StoreError, sqlite3.Error) as err:
         raise UsageError(f"cannot read {folder / FILENAME}: {err}") from None
+    # a damaged cell is refused naming its run, not exported as is or averaged into a summary
+    columns = [*NUMBER_IDS, *source_columns(metrics)]
+    runs = check_numbers(runs, columns, str(folder / FILENAME), stored_run(runs))
     if per == "set":
         return per_set(runs, metrics)
     dropped = [m for m in metric_columns() if m not in metrics]

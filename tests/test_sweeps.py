@@ -351,6 +351,26 @@ def test_a_changed_sweep_file_over_old_results_is_refused_unless_forced(tmp_path
     assert sorted(runs["steps_per_run"].unique()) == [200, 300] and len(runs) == 16
 
 
+@pytest.mark.parametrize(
+    ("value", "says"),
+    [("'x'", ": 'x' is not a number"), ("NULL", " is empty"), ("1e999", " is infinite (inf)")],
+)
+def test_a_damaged_stored_cell_is_one_line_naming_its_run_for_export_and_score(
+    tmp_path, capsys, value, says
+):
+    out = tmp_path / "out"
+    assert main(["sweep", str(write(tmp_path, TINY)), "--out", str(out), "--workers", "1"]) == 0
+    with contextlib.closing(sqlite3.connect(out / "sweep.sqlite")) as con, con:
+        task = con.execute("SELECT key FROM tasks ORDER BY combination, seed_index").fetchone()[0]
+        con.execute(f"UPDATE runs SET collisions = {value} WHERE task = ? AND run = 2", (task,))
+    capsys.readouterr()
+    expected = f"{out / 'sweep.sqlite'}: run 2 of task {task[:12]}, column 'collisions'{says}"
+    for command in (["export", str(out)], ["export", str(out), "--per-set"], ["score", str(out)]):
+        assert main(command) == 2, command
+        err = capsys.readouterr().err.strip().splitlines()
+        assert err == [f"forage {command[0]}: error: {expected}"], command
+
+
 def test_export_of_a_folder_without_results_is_one_clear_line(tmp_path, capsys):
     assert main(["export", str(tmp_path)]) == 2
     assert "holds no sweep results" in capsys.readouterr().err
