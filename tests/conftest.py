@@ -79,19 +79,59 @@ def tiny_arena(text: str) -> Arena:
     return Arena.from_text(text, name="tiny")
 
 
-# Property tests: a few hundred examples in CI; `pytest --hypothesis-profile long` for more.
+# --- Hypothesis profiles ---------------------------------------------------------------------
+# "ci", loaded by default (what `make test` runs): derandomized, so every run of an unchanged
+# tree tries the same examples (for the same Hypothesis and Python), and no example database,
+# so a run does not depend on what an earlier one left in .hypothesis/. A property or fuzz test
+# passes or fails by the code, never by the draw.
+# "long", by hand (`pytest --hypothesis-profile long`): random draws, LONG times as many
+# examples, and the example database on, so that a failure it finds is replayed first next
+# time; keep each one as an @example of its test, which "ci" then always tries.
 from hypothesis import HealthCheck, settings  # noqa: E402
 
-settings.register_profile(
-    "ci",
-    max_examples=100,
-    deadline=None,
-    suppress_health_check=[
-        HealthCheck.too_slow,
-        HealthCheck.data_too_large,
-        HealthCheck.function_scoped_fixture,  # capsys: read and emptied by every example
-    ],
-    print_blob=True,
-)
-settings.register_profile("long", parent=settings.get_profile("ci"), max_examples=2000)
-settings.load_profile("ci")
+LONG = 20  # the long profile's examples per ci example
+
+
+def _register_profiles() -> None:
+    settings.register_profile(
+        "ci",
+        max_examples=100,
+        deadline=None,  # no test may pass or fail by how busy the machine is
+        derandomize=True,
+        database=None,
+        suppress_health_check=[
+            HealthCheck.too_slow,
+            HealthCheck.data_too_large,
+            HealthCheck.function_scoped_fixture,  # capsys: read and emptied by every example
+        ],
+        print_blob=True,
+    )
+    settings.register_profile(
+        "long",
+        parent=settings.get_profile("ci"),
+        max_examples=100 * LONG,
+        derandomize=False,
+        database=settings.get_profile("default").database,
+    )
+
+
+# This file is imported twice: by pytest (as ``conftest``), then by the tests that import
+# ``Bench`` (as ``tests.conftest``), during collection, after the Hypothesis plugin has loaded
+# the profile of --hypothesis-profile. Loading "ci" again then would silently undo that choice
+# for every test collected later; so "ci" is loaded only while no profile is chosen (Hypothesis'
+# "default", or its own built-in "ci", which it loads when it sees a CI environment variable).
+_register_profiles()
+if settings.get_current_profile_name() in ("default", "ci"):
+    settings.load_profile("ci")
+
+
+def budget(examples: int) -> settings:
+    """``@budget(n)``: a test's own number of examples, n under "ci", scaled as the active
+    profile's ``max_examples`` is to ci's (so LONG * n under "long", with or without a
+    --hypothesis-verbosity, which makes a profile of its own).
+
+    A plain ``@settings(max_examples=n)`` would hold n in every profile, so "long" would explore
+    no further. Read when the test module is imported, after the profile is chosen.
+    """
+    scale = settings.default.max_examples / settings.get_profile("ci").max_examples
+    return settings(max_examples=max(1, round(examples * scale)))

@@ -13,13 +13,14 @@ import tempfile
 from pathlib import Path
 
 import pytest
-from hypothesis import event, given, settings
+from hypothesis import event, given
 from hypothesis import strategies as st
 
 from swarm_forage.cli import main, parse_params
 from swarm_forage.experiments.sweepspec import parse_spec
 from swarm_forage.model.arena import LEGEND
 from swarm_forage.model.scenario import PARAMETERS, ForagingScenario
+from tests.conftest import budget
 
 
 def run_cli(capsys, args: list[str]) -> tuple[int, str]:
@@ -57,7 +58,7 @@ map_texts = st.one_of(
 )
 
 
-@settings(max_examples=60)
+@budget(60)
 @given(text=map_texts, encoding=st.sampled_from(["utf-8", "latin-1", "utf-16"]))
 def test_any_map_file_runs_or_is_refused_in_one_line(capsys, text, encoding):
     with tempfile.TemporaryDirectory() as tmp:
@@ -72,7 +73,7 @@ def test_any_map_file_runs_or_is_refused_in_one_line(capsys, text, encoding):
         no_partial_results(out, code)
 
 
-@settings(max_examples=30)
+@budget(30)
 @given(data=st.binary(max_size=300))
 def test_any_bytes_as_a_map_are_refused_in_one_line_or_run(capsys, data):
     with tempfile.TemporaryDirectory() as tmp:
@@ -117,7 +118,7 @@ raw_values = st.one_of(
 )
 
 
-@settings(max_examples=300)
+@budget(300)
 @given(pairs=st.lists(st.tuples(keys, raw_values), max_size=3), sep=st.sampled_from(["=", ""]))
 def test_any_param_strings_are_accepted_or_refused_in_one_sentence(pairs, sep):
     strings = [f"{k}{sep}{v}" for k, v in pairs]
@@ -151,7 +152,7 @@ specs = st.dictionaries(
 )
 
 
-@settings(max_examples=300)
+@budget(300)
 @given(data=specs)
 def test_any_sweep_structure_is_planned_or_refused_in_one_sentence(data):
     try:
@@ -173,7 +174,7 @@ def toml_value(value) -> str:
     return repr(value)
 
 
-@settings(max_examples=40)
+@budget(40)
 @given(
     fixed=st.dictionaries(
         st.sampled_from(list(PARAMETERS)),
@@ -219,7 +220,7 @@ def store_bytes(tmp_path_factory) -> bytes:
     return (folder / "out" / "sweep.sqlite").read_bytes()
 
 
-@settings(max_examples=60)
+@budget(60)
 @given(
     cut=st.floats(0, 1),
     flips=st.lists(st.tuples(st.floats(0, 1), st.integers(0, 255)), max_size=8),
@@ -325,7 +326,7 @@ def edited_csv(text: str) -> st.SearchStrategy[bytes]:
     )
 
 
-@settings(max_examples=80)
+@budget(80)
 @given(results=edited_csv(SCORE_RUNS), reference=edited_csv(SCORE_REFERENCE))
 def test_any_results_and_reference_score_or_are_refused_in_one_line(capsys, results, reference):
     with tempfile.TemporaryDirectory() as folder:

@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import assume, given, note, settings
+from hypothesis import assume, given, note
 from hypothesis import strategies as st
 
 from swarm_forage.agents.khepera import Mode
@@ -29,6 +29,7 @@ from swarm_forage.model.scenario import (
     ForagingScenario,
     register_arena,
 )
+from tests.conftest import budget
 
 # what the world strategy decides itself (the rest is drawn from the declarations)
 WORLD = ("policy", "world", "map", "robots", "pucks", "puck_placement", "runs", "steps_per_run")
@@ -202,7 +203,7 @@ def test_every_declared_range_reads_as_a_sentence(name):
         assert "must be" in message and "any finite number" not in message
 
 
-@settings(max_examples=300)
+@budget(300)
 @given(name=st.sampled_from(list(PARAMETERS)), text=st.text(max_size=12))
 def test_any_text_for_any_parameter_is_accepted_or_refused_in_one_sentence(name, text):
     param = PARAMETERS[name]
