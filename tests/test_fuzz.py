@@ -13,7 +13,7 @@ import tempfile
 from pathlib import Path
 
 import pytest
-from hypothesis import event, given
+from hypothesis import event, example, given
 from hypothesis import strategies as st
 
 from swarm_forage.cli import main, parse_params
@@ -326,8 +326,33 @@ def edited_csv(text: str) -> st.SearchStrategy[bytes]:
     )
 
 
+def without_column(text: str, column: int) -> bytes:
+    return "".join(
+        ",".join(cells[:column] + cells[column + 1 :]) + "\n"
+        for cells in (line.split(",") for line in text.splitlines())
+    ).encode()
+
+
+REFERENCE_BYTES = SCORE_REFERENCE.encode()
+# Damaged results, each always tried (issue 20: only some draws found the first) and refused.
+DAMAGED = {
+    "text metric": one_cell(SCORE_RUNS, 3, 5, "x"),  # a hand-edited collisions cell
+    "empty metric": one_cell(SCORE_RUNS, 5, 4, ""),
+    "infinite metric": one_cell(SCORE_RUNS, 2, 5, "1e309"),
+    "missing column": without_column(SCORE_RUNS, 5),  # no collisions
+    "empty file": b"",
+    "header only": SCORE_RUNS.splitlines(keepends=True)[0].encode(),
+}
+
+
 @budget(80)
 @given(results=edited_csv(SCORE_RUNS), reference=edited_csv(SCORE_REFERENCE))
+@example(results=DAMAGED["text metric"], reference=REFERENCE_BYTES)
+@example(results=DAMAGED["empty metric"], reference=REFERENCE_BYTES)
+@example(results=DAMAGED["infinite metric"], reference=REFERENCE_BYTES)
+@example(results=DAMAGED["missing column"], reference=REFERENCE_BYTES)
+@example(results=DAMAGED["empty file"], reference=REFERENCE_BYTES)
+@example(results=DAMAGED["header only"], reference=REFERENCE_BYTES)
 def test_any_results_and_reference_score_or_are_refused_in_one_line(capsys, results, reference):
     with tempfile.TemporaryDirectory() as folder:
         out = Path(folder)
@@ -336,5 +361,7 @@ def test_any_results_and_reference_score_or_are_refused_in_one_line(capsys, resu
         code, err = run_cli(capsys, ["score", str(out), "--against", str(out / "ref.csv")])
         event(f"exit code {code}")
         assert_one_line_or_success(code, err, "score")
+        if results in DAMAGED.values() and reference == REFERENCE_BYTES:
+            assert code == 2, err
         if code != 0:
             assert not (out / "scores.csv").exists()
