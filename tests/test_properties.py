@@ -2,9 +2,10 @@
 
 Worlds are small random maps (size, walls and boxes, a home, pucks, starts, robots), built as
 map text; parameters are drawn from their declared ranges (``PARAMETERS``), so a range that
-admits a value the rules cannot handle shows up here. Examples per property: ``EXAMPLES`` in
-CI (``settings`` profile "ci" in ``conftest.py``); ``pytest --hypothesis-profile long`` for more.
-Failing examples found once are kept below as ``@example`` regressions.
+admits a value the rules cannot handle shows up here. Examples per property: 100 in CI, the
+same ones every run (the derandomized ``settings`` profile "ci" in ``conftest.py``); ``pytest
+--hypothesis-profile long`` draws 20 times as many at random. A failure found so is to be kept
+here as an ``@example`` regression.
 """
 
 from __future__ import annotations
