@@ -7,6 +7,7 @@ score`` (truncated, edited cells, random bytes, other encodings)."""
 
 from __future__ import annotations
 
+import contextlib
 import shutil
 import sqlite3
 import tempfile
@@ -217,7 +218,20 @@ def store_bytes(tmp_path_factory) -> bytes:
         main(["sweep", str(write(folder, TINY)), "--out", str(folder / "out"), "--workers", "1"])
         == 0
     )
-    return (folder / "out" / "sweep.sqlite").read_bytes()
+    # The store holds clock times, the commit and the command line; fixed here, it is the same
+    # bytes in every run, so the damage drawn over it (by position) is the same damage too.
+    db, when = folder / "out" / "sweep.sqlite", "2000-01-01T00:00:00.000+00:00"
+    with contextlib.closing(sqlite3.connect(db)) as con:
+        with con:
+            con.execute("UPDATE meta SET value = ? WHERE key = 'created'", (when,))
+            con.execute(
+                "UPDATE sessions SET started = ?, finished = ?, provenance = '{}'", (when,) * 2
+            )
+            con.execute(
+                "UPDATE tasks SET host = 'host', started = ?, finished = ?, stored = ?", (when,) * 3
+            )
+        con.execute("VACUUM")
+    return db.read_bytes()
 
 
 @budget(60)
