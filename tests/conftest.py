@@ -80,12 +80,12 @@ def tiny_arena(text: str) -> Arena:
 
 
 # --- Hypothesis profiles ---------------------------------------------------------------------
-# "ci", loaded by default (what `make test` runs): derandomized, so every run of an unchanged
-# tree tries the same examples (for the same Hypothesis and Python), and no example database,
-# so a run does not depend on what an earlier one left in .hypothesis/. A property or fuzz test
-# passes or fails by the code, never by the draw. (Hypothesis also draws on constants found in
-# the project's modules imported so far, so another selection or order of test files may try
-# other examples: the same ones are promised to the same pytest command.)
+# "ci", loaded by default (what `make test` runs): derandomized, so every run of one pytest
+# command on an unchanged tree tries the same examples (for the same Hypothesis and Python),
+# and no example database, so a run does not depend on what an earlier one left in
+# .hypothesis/. A property or fuzz test passes or fails by the code, never by the draw.
+# (Hypothesis also draws on constants found in the project's modules imported so far, so
+# another selection or order of test files may try other examples.)
 # "long", by hand (`pytest --hypothesis-profile long`): random draws, LONG times as many
 # examples, and the example database on, so that a failure it finds is replayed first next
 # time; keep each one as an @example of its test, which "ci" then always tries.
