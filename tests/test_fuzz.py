@@ -7,19 +7,21 @@ score`` (truncated, edited cells, random bytes, other encodings)."""
 
 from __future__ import annotations
 
+import contextlib
 import shutil
 import sqlite3
 import tempfile
 from pathlib import Path
 
 import pytest
-from hypothesis import event, given, settings
+from hypothesis import event, example, given
 from hypothesis import strategies as st
 
 from swarm_forage.cli import main, parse_params
 from swarm_forage.experiments.sweepspec import parse_spec
 from swarm_forage.model.arena import LEGEND
 from swarm_forage.model.scenario import PARAMETERS, ForagingScenario
+from tests.conftest import budget
 
 
 def run_cli(capsys, args: list[str]) -> tuple[int, str]:
@@ -57,7 +59,7 @@ map_texts = st.one_of(
 )
 
 
-@settings(max_examples=60)
+@budget(60)
 @given(text=map_texts, encoding=st.sampled_from(["utf-8", "latin-1", "utf-16"]))
 def test_any_map_file_runs_or_is_refused_in_one_line(capsys, text, encoding):
     with tempfile.TemporaryDirectory() as tmp:
@@ -72,7 +74,7 @@ def test_any_map_file_runs_or_is_refused_in_one_line(capsys, text, encoding):
         no_partial_results(out, code)
 
 
-@settings(max_examples=30)
+@budget(30)
 @given(data=st.binary(max_size=300))
 def test_any_bytes_as_a_map_are_refused_in_one_line_or_run(capsys, data):
     with tempfile.TemporaryDirectory() as tmp:
@@ -117,7 +119,7 @@ raw_values = st.one_of(
 )
 
 
-@settings(max_examples=300)
+@budget(300)
 @given(pairs=st.lists(st.tuples(keys, raw_values), max_size=3), sep=st.sampled_from(["=", ""]))
 def test_any_param_strings_are_accepted_or_refused_in_one_sentence(pairs, sep):
     strings = [f"{k}{sep}{v}" for k, v in pairs]
@@ -151,7 +153,7 @@ specs = st.dictionaries(
 )
 
 
-@settings(max_examples=300)
+@budget(300)
 @given(data=specs)
 def test_any_sweep_structure_is_planned_or_refused_in_one_sentence(data):
     try:
@@ -173,7 +175,7 @@ def toml_value(value) -> str:
     return repr(value)
 
 
-@settings(max_examples=40)
+@budget(40)
 @given(
     fixed=st.dictionaries(
         st.sampled_from(list(PARAMETERS)),
@@ -216,10 +218,23 @@ def store_bytes(tmp_path_factory) -> bytes:
         main(["sweep", str(write(folder, TINY)), "--out", str(folder / "out"), "--workers", "1"])
         == 0
     )
-    return (folder / "out" / "sweep.sqlite").read_bytes()
+    # The store holds clock times, the commit and the command line; fixed here, it is the same
+    # bytes in every run, so the damage drawn over it (by position) is the same damage too.
+    db, when = folder / "out" / "sweep.sqlite", "2000-01-01T00:00:00.000+00:00"
+    with contextlib.closing(sqlite3.connect(db)) as con:
+        with con:
+            con.execute("UPDATE meta SET value = ? WHERE key = 'created'", (when,))
+            con.execute(
+                "UPDATE sessions SET started = ?, finished = ?, provenance = '{}'", (when,) * 2
+            )
+            con.execute(
+                "UPDATE tasks SET host = 'host', started = ?, finished = ?, stored = ?", (when,) * 3
+            )
+        con.execute("VACUUM")
+    return db.read_bytes()
 
 
-@settings(max_examples=60)
+@budget(60)
 @given(
     cut=st.floats(0, 1),
     flips=st.lists(st.tuples(st.floats(0, 1), st.integers(0, 255)), max_size=8),
@@ -325,8 +340,33 @@ def edited_csv(text: str) -> st.SearchStrategy[bytes]:
     )
 
 
-@settings(max_examples=80)
+def without_column(text: str, column: int) -> bytes:
+    return "".join(
+        ",".join(cells[:column] + cells[column + 1 :]) + "\n"
+        for cells in (line.split(",") for line in text.splitlines())
+    ).encode()
+
+
+REFERENCE_BYTES = SCORE_REFERENCE.encode()
+# Damaged results, each always tried (issue 20: only some draws found the first) and refused.
+DAMAGED = {
+    "text metric": one_cell(SCORE_RUNS, 3, 5, "x"),  # a hand-edited collisions cell
+    "empty metric": one_cell(SCORE_RUNS, 5, 4, ""),
+    "infinite metric": one_cell(SCORE_RUNS, 2, 5, "1e309"),
+    "missing column": without_column(SCORE_RUNS, 5),  # no collisions
+    "empty file": b"",
+    "header only": SCORE_RUNS.splitlines(keepends=True)[0].encode(),
+}
+
+
+@budget(80)
 @given(results=edited_csv(SCORE_RUNS), reference=edited_csv(SCORE_REFERENCE))
+@example(results=DAMAGED["text metric"], reference=REFERENCE_BYTES)
+@example(results=DAMAGED["empty metric"], reference=REFERENCE_BYTES)
+@example(results=DAMAGED["infinite metric"], reference=REFERENCE_BYTES)
+@example(results=DAMAGED["missing column"], reference=REFERENCE_BYTES)
+@example(results=DAMAGED["empty file"], reference=REFERENCE_BYTES)
+@example(results=DAMAGED["header only"], reference=REFERENCE_BYTES)
 def test_any_results_and_reference_score_or_are_refused_in_one_line(capsys, results, reference):
     with tempfile.TemporaryDirectory() as folder:
         out = Path(folder)
@@ -335,5 +375,7 @@ def test_any_results_and_reference_score_or_are_refused_in_one_line(capsys, resu
         code, err = run_cli(capsys, ["score", str(out), "--against", str(out / "ref.csv")])
         event(f"exit code {code}")
         assert_one_line_or_success(code, err, "score")
+        if results in DAMAGED.values() and reference == REFERENCE_BYTES:
+            assert code == 2, err
         if code != 0:
             assert not (out / "scores.csv").exists()

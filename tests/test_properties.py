@@ -2,9 +2,10 @@
 
 Worlds are small random maps (size, walls and boxes, a home, pucks, starts, robots), built as
 map text; parameters are drawn from their declared ranges (``PARAMETERS``), so a range that
-admits a value the rules cannot handle shows up here. Examples per property: ``EXAMPLES`` in
-CI (``settings`` profile "ci" in ``conftest.py``); ``pytest --hypothesis-profile long`` for more.
-Failing examples found once are kept below as ``@example`` regressions.
+admits a value the rules cannot handle shows up here. Examples per property: 100 in CI, the
+same ones every run (the derandomized ``settings`` profile "ci" in ``conftest.py``); ``pytest
+--hypothesis-profile long`` draws 20 times as many at random. A failure found so is to be kept
+here as an ``@example`` regression.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import assume, given, note, settings
+from hypothesis import assume, given, note
 from hypothesis import strategies as st
 
 from swarm_forage.agents.khepera import Mode
@@ -26,6 +27,7 @@ from swarm_forage.model.declarations import SCENARIO_PARAMS
 from swarm_forage.model.layout import register_arena
 from swarm_forage.model.params import Param
 from swarm_forage.model.scenario import PARAMETERS, ForagingScenario
+from tests.conftest import budget
 
 # what the world strategy decides itself (the rest is drawn from the declarations)
 WORLD = ("policy", "world", "map", "robots", "pucks", "puck_placement", "runs", "steps_per_run")
@@ -199,7 +201,7 @@ def test_every_declared_range_reads_as_a_sentence(name):
         assert "must be" in message and "any finite number" not in message
 
 
-@settings(max_examples=300)
+@budget(300)
 @given(name=st.sampled_from(list(PARAMETERS)), text=st.text(max_size=12))
 def test_any_text_for_any_parameter_is_accepted_or_refused_in_one_sentence(name, text):
     param = PARAMETERS[name]
