@@ -91,6 +91,27 @@ class SweepSpec:
             for values in itertools.product(*self.vary.values())
         ]
 
+    def to_toml(self) -> str:
+        """The spec as a sweep file, which ``parse_spec`` reads back to the same spec.
+
+        A count of seeds is written as ``seeds`` and ``root_seed`` (they are spawned from it);
+        any other seeds as their list. This is how ``forage reproduce`` leaves a ``sweep.toml``
+        that ``forage sweep`` runs to the same tasks.
+        """
+        lines = ["[sweep]", f"name = {_toml(self.name)}"]
+        if self.root_seed is not None and self.seeds == tuple(
+            set_seeds(self.root_seed, len(self.seeds))
+        ):
+            lines += [f"seeds = {len(self.seeds)}", f"root_seed = {self.root_seed}"]
+        else:
+            lines.append(f"seeds = {_toml(list(self.seeds))}")
+        lines.append(f"metrics = {_toml(list(self.metrics))}")
+        if self.plugins:
+            lines.append(f"plugins = {_toml(list(self.plugins))}")
+        lines += ["", "[fixed]", *(f"{k} = {_toml(v)}" for k, v in self.fixed.items())]
+        lines += ["", "[vary]", *(f"{k} = {_toml(list(v))}" for k, v in self.vary.items())]
+        return "\n".join(lines) + "\n"
+
     def plan(self, engine: str = "kernel") -> list[Planned]:
         """Every combination x seed, seed-major, combinations spread within each round.
 
@@ -127,6 +148,22 @@ def task_key(params: dict[str, Any], seed: int, engine: str) -> str:
     content = {"params": params, "seed": seed, "engine": engine, "layout": layout}
     text = json.dumps(content, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:20]
+
+
+def _toml(value: Any) -> str:
+    """A parameter value (or a list of them) as TOML."""
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_toml(v) for v in value) + "]"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):  # repr is TOML too: 0.1, 1e-05, inf, -inf, nan
+        return repr(value)
+    if isinstance(value, str):
+        # JSON's escapes are TOML's; non-ASCII stays literal (TOML has no surrogate escapes)
+        return json.dumps(value, ensure_ascii=False)
+    raise TypeError(f"{value!r} has no TOML form")
 
 
 def spread(n: int) -> list[int]:

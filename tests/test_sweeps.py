@@ -162,6 +162,30 @@ def test_tasks_within_a_round_are_spread_over_the_grid():
     assert {q["alpha"] for q in first} == {0.1, 0.2, 0.3}
 
 
+def test_a_spec_written_as_toml_reads_back_to_the_same_spec_and_tasks(tmp_path):
+    """``SweepSpec.to_toml`` is how reproduce leaves a sweep file ``forage sweep`` can run."""
+    specs = [load_spec(name) for name in ("tiny", "epsilon-vs-fifo", "calibration")]
+    specs.append(
+        parse_spec(
+            {
+                "sweep": {"name": "odd-one", "seeds": [9, 2**63 - 1, 0], "metrics": ["steps"]},
+                "fixed": {"global_t": True, "alpha": 1e-05, "map": 'a "quoted" café'},
+                "vary": {"gamma": [0.5, 1.0], "repulsion_mm": {"start": 1, "stop": 3, "step": 1}},
+            }
+        )
+    )
+    for spec in specs:
+        text = spec.to_toml()
+        again = load_spec(write(tmp_path, text, f"{spec.name}.toml"))
+        assert again == spec and again.digest == spec.digest, text
+    # seeds spawned from a root are written as the count and the root, and spawn the same
+    root = parse_spec({"sweep": {"seeds": 3, "root_seed": 11}}).to_toml()
+    assert "seeds = 3\nroot_seed = 11\n" in root
+    assert [p.key for p in load_spec(write(tmp_path, root)).plan()] == [
+        p.key for p in parse_spec({"sweep": {"seeds": 3, "root_seed": 11}}).plan()
+    ]
+
+
 # --- crash-safe results, resume, same numbers everywhere -----------------------------------------
 
 
