@@ -17,7 +17,8 @@ import socket
 import sqlite3
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -25,7 +26,13 @@ import pandas as pd
 
 from swarm_forage.errors import UsageError
 from swarm_forage.experiments.output import prepare_out, write_atomic
-from swarm_forage.experiments.protocol import SetTask, default_workers, run_task, run_tasks
+from swarm_forage.experiments.protocol import (
+    SetTask,
+    default_workers,
+    run_task,
+    run_tasks,
+    stream_task,
+)
 from swarm_forage.experiments.store import FILENAME, LABEL_COLUMNS, Store, StoreError, now
 from swarm_forage.experiments.sweepspec import Planned, SweepSpec, load_spec, sweep_source
 from swarm_forage.experiments.tables import (
@@ -118,6 +125,195 @@ def run_dask(planned: list[Planned], client) -> Iterator[tuple[Planned, Result]]
         client.close()
 
 
+# --- the run loop and the store's claim: forage sweep's and forage reproduce's ---------------
+
+
+@dataclass
+class Outcome:
+    """What one session of ``run_planned`` did."""
+
+    stored: int = 0
+    interrupted: bool = False
+    failures: list[str] = field(default_factory=list)
+
+    @property
+    def code(self) -> int:
+        """The command's exit code: 130 stopped, 1 tasks failed, 0 done."""
+        return 130 if self.interrupted else 1 if self.failures else 0
+
+
+class _TaskFailed(Exception):
+    """A streamed task raised: an error of the task, told apart from one of the store."""
+
+
+def _streamed(task: SetTask) -> Iterator[pd.DataFrame]:
+    try:
+        yield from stream_task(task)
+    except Exception as err:
+        raise _TaskFailed(f"{type(err).__name__}: {err}") from err
+
+
+def run_planned(
+    store: Store,
+    todo: list[Planned],
+    total: int,
+    session: dict[str, Any],
+    workers: int = 1,
+    client: Any = None,
+    desc: str = "tasks",
+    unit: str = "task",
+) -> Outcome:
+    """Run ``todo`` (the ``total`` planned tasks not stored yet), storing each as it finishes.
+
+    ``session`` is this invocation's provenance (the ``sessions`` row). In one local process
+    each task's rows stream straight into its transaction, so memory is bounded by
+    ``kernel.CHUNK_RUNS`` runs whatever a set's length; several processes or a Dask ``client``
+    send each task's table back whole. A task that raises is not stored (the next session
+    retries it); Ctrl-C ends the session with what is stored. ``unit`` names a task in the
+    progress bar and the messages (``forage reproduce`` calls them sets).
+    """
+    from tqdm.auto import tqdm
+
+    store.begin_session(**session)
+    digest, outcome = store.meta()["sweep_hash"], Outcome()
+    here = client is None and (workers <= 1 or len(todo) <= 1)
+    results = None if here else run_dask(todo, client) if client else run_local(todo, workers)
+    bar = tqdm(
+        total=total,
+        initial=total - len(todo),
+        desc=desc,
+        unit=unit,
+        dynamic_ncols=True,
+        file=sys.stderr,
+    )
+
+    def failed(p: Planned, error: str) -> None:
+        outcome.failures.append(f"{unit} {p.key} (combination {p.combination}): {error}")
+
+    try:
+        if results is None:
+            for p in todo:
+                try:
+                    outcome.stored += store.add(task_info(p, digest), _streamed(p.task))
+                except _TaskFailed as err:
+                    failed(p, str(err))
+                bar.update(1)
+        else:
+            for p, result in results:
+                if "error" in result:
+                    failed(p, result["error"])
+                elif store.add(task_info(p, digest, result), result["rows"]):
+                    outcome.stored += 1
+                bar.update(1)
+    except KeyboardInterrupt:
+        outcome.interrupted = True
+        bar.close()
+        print(
+            f"interrupted: {outcome.stored} {unit}s stored this time; run the same command "
+            "again to resume",
+            file=sys.stderr,
+        )
+    finally:
+        bar.close()
+        if results is not None:
+            results.close()
+        store.end_session(outcome.stored)
+    if outcome.failures and not outcome.interrupted:
+        print(
+            f"{len(outcome.failures)} {unit}(s) failed and were not stored (run again to "
+            f"retry); first: {outcome.failures[0]}",
+            file=sys.stderr,
+        )
+    return outcome
+
+
+def task_info(p: Planned, digest: str, result: Result | None = None) -> dict[str, Any]:
+    """The ``tasks`` row of a task: finished elsewhere (``result``), or streamed here.
+
+    A streamed task's ``version``, ``host`` and ``finished`` are filled in by ``Store.add`` as
+    its last chunk is stored.
+    """
+    info = {
+        "key": p.key,
+        "combination": p.combination,
+        "seed_index": p.task.set_index,
+        "seed": p.task.seed,
+        "engine": p.task.engine,
+        "params": p.task.params,
+        "sweep_hash": digest,
+    }
+    if result is None:
+        return {**info, "started": now()}
+    return {
+        **info,
+        "version": str(result["rows"]["version"].iloc[0]),
+        "host": result["host"],
+        "started": result["started"],
+        "finished": result["finished"],
+    }
+
+
+def open_store(
+    out: Path,
+    spec: SweepSpec,
+    engine: str,
+    text: str,
+    force: bool = False,
+    fresh: bool = False,
+    aliases: Iterable[str] = (),
+) -> Store:
+    """The folder's store, claimed for ``spec``, whose sweep file ``text`` is kept as sweep.toml.
+
+    A store of another sweep file or engine is refused (nothing touched), unless:
+
+    - ``force``: it is taken over; its tasks stay and this spec's missing ones are added.
+    - ``fresh``: a store of the same name (``forage reproduce`` with other arguments) is
+      deleted and started afresh, as a folder's ``runs.csv`` always was replaced; one of
+      another name is still refused.
+    - its digest is one of ``aliases``, digests this same spec had in an earlier release (a
+      reproduce folder written before reproduce was a sweep): it is resumed, its tasks kept,
+      and claimed under ``spec.digest`` from then on.
+    """
+    meta = {
+        "name": spec.name,
+        "sweep_hash": spec.digest,
+        "engine": engine,
+        "metrics": json.dumps(list(spec.metrics)),
+        "sweep_file": text,
+    }
+    store = None
+    try:
+        store = Store(out)
+        old = store.meta()
+        if old and old.get("sweep_hash") in set(aliases) and old.get("engine") == engine:
+            force = True
+        elif old and fresh:
+            if old.get("name") != spec.name:
+                raise StoreError(
+                    f"{out} holds the results of sweep {old.get('name')!r} ({FILENAME}); "
+                    "use another --out"
+                )
+            if (old.get("sweep_hash"), old.get("engine")) != (spec.digest, engine):
+                store.close()
+                store = None
+                print(
+                    f"{out} held a {spec.name} with other arguments; starting afresh",
+                    file=sys.stderr,
+                )
+                for suffix in ("", "-journal", "-wal", "-shm"):
+                    (out / (FILENAME + suffix)).unlink(missing_ok=True)
+                store = Store(out)
+        store.claim(meta, force=force)
+        (out / "sweep.toml").write_text(text, encoding="utf-8")
+        return store
+    except (StoreError, OSError, sqlite3.Error) as err:
+        if store is not None:
+            store.close()
+        if isinstance(err, StoreError):
+            raise UsageError(str(err)) from None
+        raise UsageError(f"cannot write results to {out / FILENAME}: {err}") from None
+
+
 # --- forage sweep -----------------------------------------------------------------------------
 
 
@@ -144,7 +340,7 @@ def sweep(
     client = connect(scheduler) if scheduler else None
     try:
         out = prepare_out(out or results_dir(spec.name))
-        store = open_store(out, spec, engine, force, source)
+        store = open_store(out, spec, engine, source.read_text(encoding="utf-8"), force)
     except BaseException:
         if client is not None:
             client.close()
@@ -169,110 +365,17 @@ def sweep(
                 "engine": engine,
                 "scheduler": scheduler,
                 "workers": None if scheduler else workers,
+                "sweep_file_sha256": hashlib.sha256(source.read_bytes()).hexdigest(),
             }
-            code = _run(store, spec, todo, len(planned), session, source, workers, client)
-            if code:
-                return code
+            outcome = run_planned(store, todo, len(planned), session, workers, client, spec.name)
+            if outcome.code:
+                return outcome.code
         print(f"all {len(planned)} tasks stored in {store.path}; see: forage export {out}")
         return 0
     finally:
         store.close()
         if client is not None:
             client.close()  # closing twice is harmless
-
-
-def open_store(out: Path, spec: SweepSpec, engine: str, force: bool, source: Any) -> Store:
-    """The folder's store, claimed for this sweep (refused if it holds another sweep's)."""
-    text = source.read_text(encoding="utf-8")
-    meta = {
-        "name": spec.name,
-        "sweep_hash": spec.digest,
-        "engine": engine,
-        "metrics": json.dumps(list(spec.metrics)),
-        "sweep_file": text,
-    }
-    store = None
-    try:
-        store = Store(out)
-        store.claim(meta, force=force)
-        (out / "sweep.toml").write_text(text, encoding="utf-8")
-        return store
-    except (StoreError, OSError, sqlite3.Error) as err:
-        if store is not None:
-            store.close()
-        if isinstance(err, StoreError):
-            raise UsageError(str(err)) from None
-        raise UsageError(f"cannot write results to {out / FILENAME}: {err}") from None
-
-
-def _run(
-    store: Store,
-    spec: SweepSpec,
-    todo: list[Planned],
-    total: int,
-    session: dict[str, Any],
-    source: Any,
-    workers: int,
-    client: Any,
-) -> int:
-    from tqdm.auto import tqdm
-
-    store.begin_session(
-        **session, sweep_file_sha256=hashlib.sha256(source.read_bytes()).hexdigest()
-    )
-    digest, stored, failures = spec.digest, 0, []
-    results = run_dask(todo, client) if client else run_local(todo, workers)
-    bar = tqdm(
-        total=total,
-        initial=total - len(todo),
-        desc=spec.name,
-        unit="task",
-        dynamic_ncols=True,
-        file=sys.stderr,
-    )
-    try:
-        for p, result in results:
-            if "error" in result:
-                failures.append(f"task {p.key} (combination {p.combination}): {result['error']}")
-            elif store.add(task_info(p, result, digest), result["rows"]):
-                stored += 1
-            bar.update(1)
-    except KeyboardInterrupt:
-        bar.close()
-        print(
-            f"interrupted: {stored} tasks stored this time; run the same command again to resume",
-            file=sys.stderr,
-        )
-        return 130
-    finally:
-        bar.close()
-        results.close()
-        store.end_session(stored)
-    if failures:
-        print(
-            f"{len(failures)} task(s) failed and were not stored (run again to retry); "
-            f"first: {failures[0]}",
-            file=sys.stderr,
-        )
-        return 1
-    return 0
-
-
-def task_info(p: Planned, result: Result, digest: str) -> dict[str, Any]:
-    """The ``tasks`` row of a finished task."""
-    return {
-        "key": p.key,
-        "combination": p.combination,
-        "seed_index": p.task.set_index,
-        "seed": p.task.seed,
-        "engine": p.task.engine,
-        "params": p.task.params,
-        "version": str(result["rows"]["version"].iloc[0]),
-        "sweep_hash": digest,
-        "host": result["host"],
-        "started": result["started"],
-        "finished": result["finished"],
-    }
 
 
 # --- forage export ----------------------------------------------------------------------------

@@ -402,19 +402,19 @@ def test_a_failing_task_is_not_stored_and_is_retried_on_resume(tmp_path, capsys,
     import swarm_forage.experiments.sweeps
 
     spec, out = str(write(tmp_path, TINY)), tmp_path / "out"
-    real = swarm_forage.experiments.sweeps.run_task
+    real = swarm_forage.experiments.sweeps.stream_task  # one process streams each task
 
     def flaky(task):
         if task.seed == 4 and task.params["policy"] == "fifo-list":
             raise RuntimeError("boom")
         return real(task)
 
-    monkeypatch.setattr(swarm_forage.experiments.sweeps, "run_task", flaky)
+    monkeypatch.setattr(swarm_forage.experiments.sweeps, "stream_task", flaky)
     assert main(["sweep", spec, "--out", str(out), "--workers", "1"]) == 1
     err = capsys.readouterr().err
     assert "1 task(s) failed" in err and "RuntimeError: boom" in err
     assert len(export_frame(out)) == 3 * 2
-    monkeypatch.setattr(swarm_forage.experiments.sweeps, "run_task", real)
+    monkeypatch.setattr(swarm_forage.experiments.sweeps, "stream_task", real)
     assert main(["sweep", spec, "--out", str(out), "--workers", "1"]) == 0
     assert "3 already stored, 1 to run" in capsys.readouterr().err
     assert len(export_frame(out)) == 4 * 2
