@@ -1,10 +1,13 @@
 """``forage reproduce``: the paper's protocol for every policy, and Table I beside the paper's.
 
-Every finished set is stored at once, in one transaction, in the output folder's
-``sweep.sqlite`` (``experiments.store``, the store ``forage sweep`` uses), so a reproduce stopped
-in any way (Ctrl-C, SIGKILL, a power cut) loses only the sets in flight: run the same command
-again and it resumes with the sets not yet stored. ``runs.csv``, Table I and the figures are
-then written from the store, streamed: memory does not grow with the number of runs.
+The protocol is a sweep: the paper's policies x ``sets`` seeds spawned from the root seed, with
+the chosen runs, steps and parameters. Reproduce builds that sweep's spec and runs it through
+``forage sweep``'s run loop and store (``experiments.sweeps``, ``experiments.store``): every
+finished set is stored at once, in one transaction, in the output folder's ``sweep.sqlite``,
+beside the spec as ``sweep.toml``. A reproduce stopped in any way (Ctrl-C, SIGKILL, a power cut)
+loses only the sets in flight: run the same command again and it resumes with the sets not yet
+stored. What is reproduce's own is written from the store, streamed (memory does not grow with
+the number of runs): ``runs.csv``, Table I, its figures and the provenance.
 """
 
 from __future__ import annotations
@@ -13,7 +16,7 @@ import hashlib
 import json
 import os
 import sys
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -38,13 +41,11 @@ from swarm_forage.experiments.protocol import (
     check_seed,
     default_workers,
     row_sizes,
-    run_task,
-    run_tasks,
     set_seeds,
-    stream_task,
 )
-from swarm_forage.experiments.store import FILENAME, Store, StoreError, now
-from swarm_forage.experiments.sweepspec import task_key
+from swarm_forage.experiments.store import FILENAME, Store
+from swarm_forage.experiments.sweeps import open_store, run_planned
+from swarm_forage.experiments.sweepspec import DEFAULT_ROOT_SEED, SweepSpec
 from swarm_forage.experiments.tables import provenance, run_columns, table1, table1_markdown
 from swarm_forage.model.metrics import table_metrics
 from swarm_forage.model.scenario import ForagingScenario
@@ -52,7 +53,7 @@ from swarm_forage.paths import results_dir
 
 QUICK = {"sets": 2, "runs": 5, "steps": 3000}
 FULL = {"sets": 10, "runs": 40, "steps": 30_000}
-NAME = "reproduce"  # the store's name for a reproduce (a sweep's is its sweep file's name)
+NAME = "reproduce"  # the sweep's name: its store's, and every run's ``sweep`` label
 
 
 @dataclass
@@ -66,6 +67,7 @@ class Reproduction:
     sets_done: int
     sets_planned: int
     sets_resumed: int = 0  # sets found stored already (an earlier, stopped reproduce)
+    code: int = 0  # the exit code: 0 complete, 1 some sets failed, 130 interrupted
 
 
 def reproduce(
@@ -73,7 +75,7 @@ def reproduce(
     runs: int | None = None,
     steps: int | None = None,
     policies: list[str] | None = None,
-    seed: int = 2013,
+    seed: int | None = None,
     workers: int | None = None,
     quick: bool = False,
     engine: str = "kernel",
@@ -83,37 +85,38 @@ def reproduce(
 ) -> Reproduction:
     """Run ``sets`` sets of every policy and write runs.csv, Table I and its figures.
 
-    Sets already stored in ``out`` by an earlier reproduce with the same arguments are kept,
-    not run again.
+    ``seed`` is the root seed (default: a sweep file's, ``DEFAULT_ROOT_SEED``). Sets already
+    stored in ``out`` by an earlier reproduce with the same arguments are kept, not run again.
     """
     load_plugins(plugins)
     preset = QUICK if quick else FULL
     sets = preset["sets"] if sets is None else sets
     runs = preset["runs"] if runs is None else runs
     steps = preset["steps"] if steps is None else steps
+    seed = DEFAULT_ROOT_SEED if seed is None else seed
     policies = list(dict.fromkeys(policies or PAPER_POLICIES))
     extra = dict(params or {})
-    for name in policies:
+    # the policy is what the sweep varies; one given among the parameters is overridden
+    fixed = {k: v for k, v in extra.items() if k != "policy"} | {
+        "runs": runs,
+        "steps_per_run": steps,
+    }
+    for name in policies:  # checked here, so that a mistake reads as reproduce's, not a file's
         get_policy(name)
-        ForagingScenario(**{**extra, "policy": name, "runs": runs, "steps_per_run": steps})
+        ForagingScenario(**{**fixed, "policy": name})
     check_count(sets, "--sets")
     check_seed(seed)
     workers = default_workers() if workers is None else check_count(workers, "--workers")
-    seeds = set_seeds(seed, sets)
-    tasks = []
-    for k in range(sets):
-        for p in policies:
-            task = SetTask(
-                params=ForagingScenario(
-                    **{**extra, "policy": p, "runs": runs, "steps_per_run": steps}
-                ).params(),
-                set_index=k + 1,
-                seed=seeds[k],
-                engine=engine,
-                plugins=absolute(plugins),
-            )
-            key = task_key(task.params, task.seed, engine)
-            tasks.append(replace(task, labels={"sweep": NAME, "task": key}))
+    spec = SweepSpec(
+        name=NAME,
+        seeds=tuple(set_seeds(seed, sets)),
+        root_seed=seed,
+        fixed=fixed,
+        vary={"policy": tuple(policies)},
+        metrics=table_metrics(),
+        plugins=absolute(plugins),
+    )
+    planned = spec.plan(engine)
     arguments = {
         "sets": sets,
         "runs": runs,
@@ -124,70 +127,50 @@ def reproduce(
         "parameters": extra,
         "plugins": list(plugins),
     }
-    out = prepare_out(out or results_dir("reproduce"))
-    _check_size(out, tasks, workers)
-    store = _open_store(out, arguments)
+    out = prepare_out(out or results_dir(NAME))
+    _check_size(out, [p.task for p in planned], workers)
+    store = open_store(
+        out, spec, engine, spec.to_toml(), fresh=True, aliases=[_digest_before_sweeps(arguments)]
+    )
     try:
         done = store.done_keys()
-        todo = [t for t in tasks if t.labels["task"] not in done]
+        todo = [p for p in planned if p.key not in done]
         print(
             f"{len(policies)} policies x {sets} sets x {runs} runs x up to {steps} steps "
             f"on the {engine} engine, {workers} worker(s)"
-            + (f"; {len(tasks) - len(todo)} sets stored already" if len(todo) < len(tasks) else ""),
+            + (
+                f"; {len(planned) - len(todo)} sets stored already"
+                if len(todo) < len(planned)
+                else ""
+            ),
             file=sys.stderr,
         )
-        store.begin_session(**arguments, workers=workers)
-        stored, interrupted = _run(store, tasks, todo, workers, policies, engine)
-        store.end_session(stored)
+        session = {**arguments, "workers": workers}
+        outcome = run_planned(store, todo, len(planned), session, workers, desc="sets", unit="set")
         finished = len(store.done_keys())
         if finished == 0:
-            raise UsageError("interrupted before any set finished; nothing to write")
-        table, markdown = _write_outputs(store, out, arguments, seeds, workers, not interrupted)
+            raise UsageError(
+                "interrupted before any set finished; nothing to write"
+                if outcome.interrupted
+                else "no set finished (see the failure above); nothing to write"
+            )
+        complete = outcome.code == 0
+        table, markdown = _write_outputs(store, out, arguments, spec.seeds, workers, complete)
     finally:
         store.close()
+    resumed = len(planned) - len(todo)
     return Reproduction(
-        out, table, markdown, not interrupted, finished, len(tasks), len(tasks) - len(todo)
+        out, table, markdown, complete, finished, len(planned), resumed, outcome.code
     )
 
 
-def _digest(arguments: dict[str, Any]) -> str:
-    return hashlib.sha256(json.dumps(arguments, sort_keys=True, default=str).encode()).hexdigest()
+def _digest_before_sweeps(arguments: dict[str, Any]) -> str:
+    """The identity a reproduce's store had before reproduce was a sweep: its arguments hashed.
 
-
-def _open_store(out: Path, arguments: dict[str, Any]) -> Store:
-    """The folder's store, claimed for these arguments.
-
-    A store of a reproduce with other arguments is replaced (as ``runs.csv`` always was), with
-    a note; a sweep's store is refused, never touched.
+    A folder written then holds the same tasks (the keys are ``sweepspec.task_key``'s), so it
+    is resumed, not started afresh (``sweeps.open_store``'s ``aliases``).
     """
-    meta = {
-        "name": NAME,
-        "sweep_hash": _digest(arguments),
-        "engine": arguments["engine"],
-        "metrics": json.dumps(list(table_metrics())),
-        "sweep_file": json.dumps(arguments, default=str),
-    }
-    try:
-        store = Store(out)
-        old = store.meta()
-        if old and old.get("name") != NAME:
-            store.close()
-            raise UsageError(
-                f"{out} holds the results of sweep {old.get('name')!r} ({FILENAME}); "
-                "give reproduce another --out"
-            )
-        if old and old.get("sweep_hash") != meta["sweep_hash"]:
-            store.close()
-            print(f"{out} held a reproduce with other arguments; starting afresh", file=sys.stderr)
-            for suffix in ("", "-journal", "-wal", "-shm"):
-                (out / (FILENAME + suffix)).unlink(missing_ok=True)
-            store = Store(out)
-        store.claim(meta)
-        return store
-    except StoreError as err:
-        raise UsageError(str(err)) from None
-    except OSError as err:
-        raise UsageError(f"cannot write results to {out / FILENAME}: {err}") from None
+    return hashlib.sha256(json.dumps(arguments, sort_keys=True, default=str).encode()).hexdigest()
 
 
 def _check_size(out: Path, tasks: list[SetTask], workers: int) -> None:
@@ -228,76 +211,11 @@ def _available_memory() -> int | None:
         return None
 
 
-def _info(task: SetTask, combination: int) -> dict[str, Any]:
-    """The ``tasks`` row of a reproduce's set (version, host, finished: filled when stored)."""
-    return {
-        "key": task.labels["task"],
-        "combination": combination,
-        "seed_index": task.set_index,
-        "seed": task.seed,
-        "engine": task.engine,
-        "params": task.params,
-        "sweep_hash": "",
-        "started": now(),
-    }
-
-
-def _run(
-    store: Store,
-    tasks: list[SetTask],
-    todo: list[SetTask],
-    workers: int,
-    policies: list[str],
-    engine: str,
-) -> tuple[int, bool]:
-    """Run the sets not stored yet, storing each as it finishes; (stored, interrupted)."""
-    from tqdm.auto import tqdm
-
-    combination = {p: i for i, p in enumerate(policies, start=1)}
-    digest = store.meta()["sweep_hash"]
-    stored = 0
-    bar = tqdm(
-        total=len(tasks), initial=len(tasks) - len(todo), desc="sets", unit="set", file=sys.stderr
-    )
-    try:
-        if workers <= 1 or len(todo) <= 1:
-            for task in todo:  # one set's rows stream straight into its transaction
-                info = {**_info(task, combination[task.params["policy"]]), "sweep_hash": digest}
-                stored += store.add(info, stream_task(task))
-                bar.update(1)
-        else:
-            warm = policies if engine == "kernel" else ()
-            results = run_tasks(todo, fn=_timed, workers=workers, warm=warm)
-            try:
-                for task, (started, rows) in results:
-                    info = {**_info(task, combination[task.params["policy"]]), "started": started}
-                    stored += store.add({**info, "sweep_hash": digest}, rows)
-                    bar.update(1)
-            finally:
-                results.close()
-    except KeyboardInterrupt:
-        bar.close()
-        print(
-            f"interrupted: {stored} sets stored this time; run the same command again to resume",
-            file=sys.stderr,
-        )
-        return stored, True
-    finally:
-        bar.close()
-    return stored, False
-
-
-def _timed(task: SetTask) -> tuple[str, pd.DataFrame]:
-    """Run one set in a worker: when it started, and its rows."""
-    started = now()
-    return started, run_task(task)
-
-
 def _write_outputs(
     store: Store,
     out: Path,
     arguments: dict[str, Any],
-    seeds: list[int],
+    seeds: tuple[int, ...],
     workers: int,
     complete: bool,
 ) -> tuple[pd.DataFrame, str]:
@@ -325,7 +243,7 @@ def _write_outputs(
         out / "provenance.json",
         provenance(
             root_seed=arguments["seed"],
-            set_seeds=seeds,
+            set_seeds=list(seeds),
             sets=arguments["sets"],
             runs=arguments["runs"],
             steps=arguments["steps"],

@@ -117,13 +117,13 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     )
     print(result.markdown)
     print(f"wrote {result.out}/runs.csv, table1.csv, table1.md, table1.png, learning_curves.png")
-    if not result.complete:
+    if result.code:
         print(
-            f"interrupted: {result.sets_done} of {result.sets_planned} sets written",
+            f"{'interrupted' if result.code == 130 else 'incomplete'}: {result.sets_done} of "
+            f"{result.sets_planned} sets written",
             file=sys.stderr,
         )
-        return 130
-    return 0
+    return result.code
 
 
 def world_of(args: argparse.Namespace) -> dict[str, Any]:
@@ -235,7 +235,7 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--runs", type=int, help="runs per set (default 40)")
     rep.add_argument("--steps", type=int, help="step limit of a run (default 30000)")
     rep.add_argument("--policies", nargs="+", help="policies (default: all nine)")
-    rep.add_argument("--seed", type=int, default=2013, help="root seed (default 2013)")
+    rep.add_argument("--seed", type=int, help="root seed (default: a sweep file's root_seed)")
     rep.add_argument("--world", help="a world (name in data/worlds/ or a file; default literal)")
     rep.add_argument("--workers", type=int, help="processes (default: all cores)")
     rep.add_argument(

@@ -21,6 +21,7 @@ from swarm_forage.cli import main
 from swarm_forage.experiments import protocol
 from swarm_forage.experiments.output import CsvStream, save_frames
 from swarm_forage.experiments.protocol import SetTask, run_task, stream_task
+from swarm_forage.experiments.sweepspec import load_spec
 from swarm_forage.experiments.tables import run_columns
 from swarm_forage.model import kernel
 from tests.test_sweeps import live_group_members, stored_tasks
@@ -244,6 +245,10 @@ def test_a_finished_reproduce_run_again_runs_nothing_and_writes_the_same(
     assert (out / "runs.csv").read_bytes() == uninterrupted
     with contextlib.closing(sqlite3.connect(out / "sweep.sqlite")) as con:
         assert con.execute("SELECT tasks_stored FROM sessions").fetchall() == [(SETS,), (0,)]
+    # the folder is a sweep's: its sweep.toml, run by forage sweep, has every task stored
+    assert main(["sweep", str(out / "sweep.toml"), "--out", str(out), "--workers", "1"]) == 0
+    assert f"{SETS} already stored, 0 to run" in capsys.readouterr().err
+    assert (out / "runs.csv").read_bytes() == uninterrupted
     # other arguments into the same folder: a fresh reproduce, said so
     assert main([*args[:-4], "--sets", "1", "--workers", "1", "--out", str(out)]) == 0
     assert "starting afresh" in capsys.readouterr().err
@@ -267,7 +272,7 @@ def test_reproduce_refuses_a_sweeps_folder_and_leaves_it_alone(tmp_path, capsys)
 
 
 def test_ctrl_c_in_reproduce_keeps_the_stored_sets(tmp_path, capsys, monkeypatch):
-    import swarm_forage.experiments.reproduce as rep
+    import swarm_forage.experiments.sweeps as rep  # reproduce runs through the sweeps' loop
 
     calls = []
 
@@ -287,6 +292,64 @@ def test_ctrl_c_in_reproduce_keeps_the_stored_sets(tmp_path, capsys, monkeypatch
     monkeypatch.setattr(rep, "stream_task", stream_task)
     assert main(args) == 0
     assert "2 sets stored already" in capsys.readouterr().err
+
+
+OLD_REPRODUCE = ["reproduce", "--policies", "greedy", "fifo-list", "--sets", "3", "--runs", "2"]
+OLD_REPRODUCE += ["--steps", "200", "--seed", "7", "--param", "epsilon=0.2", "--workers", "1"]
+
+
+def test_a_reproduce_folder_from_before_reproduce_was_a_sweep_resumes(tmp_path, capsys):
+    """An interrupted store written by the old reproduce (tests/fixtures) keeps its 4 sets."""
+    out = tmp_path / "old"
+    out.mkdir()
+    dump = (ROOT / "tests" / "fixtures" / "reproduce-before-sweeps.sql").read_text()
+    with contextlib.closing(sqlite3.connect(out / "sweep.sqlite")) as con:
+        con.executescript(dump)
+    old_keys = set(stored_keys(out))
+    assert main([*OLD_REPRODUCE, "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "4 sets stored already" in err and "starting afresh" not in err
+    assert old_keys < set(stored_keys(out)) and len(stored_keys(out)) == 6
+    fresh = tmp_path / "fresh"
+    assert main([*OLD_REPRODUCE, "--out", str(fresh)]) == 0
+    assert (out / "runs.csv").read_bytes() == (fresh / "runs.csv").read_bytes()
+    assert (out / "table1.csv").read_bytes() == (fresh / "table1.csv").read_bytes()
+    # claimed as the sweep it is from now on: the old and the fresh folder are the same sweep
+    with contextlib.closing(sqlite3.connect(out / "sweep.sqlite")) as con:
+        meta = dict(con.execute("SELECT key, value FROM meta"))
+    assert meta["sweep_hash"] == load_spec(out / "sweep.toml").digest
+    assert (out / "sweep.toml").read_text() == (fresh / "sweep.toml").read_text()
+    capsys.readouterr()
+    assert main([*OLD_REPRODUCE, "--out", str(out)]) == 0
+    assert "6 sets stored already" in capsys.readouterr().err
+
+
+def stored_keys(folder: Path) -> list[str]:
+    with contextlib.closing(sqlite3.connect(folder / "sweep.sqlite")) as con:
+        return [r[0] for r in con.execute("SELECT key FROM tasks")]
+
+
+def test_a_failing_set_is_not_stored_and_a_reproduce_run_again_retries_it(
+    tmp_path, capsys, monkeypatch
+):
+    import swarm_forage.experiments.sweeps as sweeps
+
+    def flaky(task):
+        if task.set_index == 2 and task.params["policy"] == "fifo-list":
+            raise RuntimeError("boom")
+        return stream_task(task)
+
+    monkeypatch.setattr(sweeps, "stream_task", flaky)
+    out = tmp_path / "out"
+    assert main([*OLD_REPRODUCE, "--out", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert "1 set(s) failed and were not stored" in err and "RuntimeError: boom" in err
+    assert "incomplete: 5 of 6 sets written" in err
+    assert len(pd.read_csv(out / "runs.csv")) == 5 * 2
+    monkeypatch.setattr(sweeps, "stream_task", stream_task)
+    assert main([*OLD_REPRODUCE, "--out", str(out)]) == 0
+    assert "5 sets stored already" in capsys.readouterr().err
+    assert len(pd.read_csv(out / "runs.csv")) == 6 * 2
 
 
 def test_protocol_checks_are_usage_errors():
