@@ -1,7 +1,9 @@
 """Parameter sweeps: ``forage sweep`` runs a sweep file's tasks, ``forage export`` writes CSV.
 
-Tasks run in local processes (default) or on a ``dask.distributed`` cluster (``--scheduler``);
-either way each finished task is stored at once in the output folder's ``sweep.sqlite``
+``run_planned`` and ``open_store`` are the one run loop and store claim of every command that
+runs a sweep: ``forage sweep``, and ``forage reproduce`` (whose protocol is a sweep). Tasks run
+in local processes (default) or on a ``dask.distributed`` cluster (``--scheduler``); either way
+each finished task is stored at once in the output folder's ``sweep.sqlite``
 (``experiments.store``), so a sweep stopped in any way resumes where it was. Seeds come from the
 sweep file, never from the worker: 1 process, N processes and Dask give the same numbers.
 """
@@ -194,7 +196,7 @@ def run_planned(
         if results is None:
             for p in todo:
                 try:
-                    outcome.stored += store.add(task_info(p, digest), _streamed(p.task))
+                    outcome.stored += store.add(task_info(p, None, digest), _streamed(p.task))
                 except _TaskFailed as err:
                     failed(p, str(err))
                 bar.update(1)
@@ -202,7 +204,7 @@ def run_planned(
             for p, result in results:
                 if "error" in result:
                     failed(p, result["error"])
-                elif store.add(task_info(p, digest, result), result["rows"]):
+                elif store.add(task_info(p, result, digest), result["rows"]):
                     outcome.stored += 1
                 bar.update(1)
     except KeyboardInterrupt:
@@ -227,8 +229,8 @@ def run_planned(
     return outcome
 
 
-def task_info(p: Planned, digest: str, result: Result | None = None) -> dict[str, Any]:
-    """The ``tasks`` row of a task: finished elsewhere (``result``), or streamed here.
+def task_info(p: Planned, result: Result | None, digest: str) -> dict[str, Any]:
+    """The ``tasks`` row of a task: finished elsewhere (``result``), or streamed here (None).
 
     A streamed task's ``version``, ``host`` and ``finished`` are filled in by ``Store.add`` as
     its last chunk is stored.
