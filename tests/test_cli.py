@@ -12,6 +12,8 @@ import pandas as pd
 import pytest
 
 from swarm_forage.cli import main
+from swarm_forage.experiments.protocol import set_seeds
+from swarm_forage.experiments.sweepspec import DEFAULT_ROOT_SEED, load_spec
 from swarm_forage.experiments.tables import run_columns
 
 FORAGE = [sys.executable, "-m", "swarm_forage.cli"]
@@ -105,6 +107,12 @@ def test_reproduce_writes_the_table_and_pictures(tmp_path):
     greedy = runs[runs.policy == "greedy"]
     assert table.loc[0, "pucks_home_mean"] == pytest.approx(greedy["pucks_home"].mean())
     assert "| fifo-list |" in (out / "table1.md").read_text()
+    # no --seed: the sweep files' root seed, and the folder's sweep.toml is that sweep
+    assert json.loads((out / "provenance.json").read_text())["root_seed"] == DEFAULT_ROOT_SEED
+    spec = load_spec(out / "sweep.toml")
+    assert spec.seeds == tuple(set_seeds(DEFAULT_ROOT_SEED, 2))
+    assert spec.vary == {"policy": ("greedy", "fifo-list")}
+    assert set(runs["seed"]) == set(spec.seeds)
 
 
 def test_reproduce_does_not_depend_on_the_number_of_workers(tmp_path):
