@@ -45,8 +45,9 @@ from swarm_forage.experiments.protocol import (
 )
 from swarm_forage.experiments.store import FILENAME, Store
 from swarm_forage.experiments.sweeps import open_store, run_planned
-from swarm_forage.experiments.sweepspec import DEFAULT_ROOT_SEED, SweepSpec
+from swarm_forage.experiments.sweepspec import SweepSpec
 from swarm_forage.experiments.tables import provenance, run_columns, table1, table1_markdown
+from swarm_forage.model.declarations import DEFAULT_ROOT_SEED
 from swarm_forage.model.metrics import table_metrics
 from swarm_forage.model.scenario import ForagingScenario
 from swarm_forage.paths import results_dir

@@ -13,8 +13,9 @@ import pytest
 
 from swarm_forage.cli import main
 from swarm_forage.experiments.protocol import set_seeds
-from swarm_forage.experiments.sweepspec import DEFAULT_ROOT_SEED, load_spec
+from swarm_forage.experiments.sweepspec import load_spec
 from swarm_forage.experiments.tables import run_columns
+from swarm_forage.model.declarations import DEFAULT_ROOT_SEED
 
 FORAGE = [sys.executable, "-m", "swarm_forage.cli"]
 
