@@ -103,13 +103,13 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     )
     print(result.markdown)
     print(f"wrote {result.out}/runs.csv, table1.csv, table1.md, table1.png, learning_curves.png")
-    if not result.complete:
+    if result.code:
         print(
-            f"interrupted: {result.sets_done} of {result.sets_planned} sets written",
+            f"{'interrupted' if result.code == 130 else 'incomplete'}: {result.sets_done} of "
+            f"{result.sets_planned} sets written",
             file=sys.stderr,
         )
-        return 130
-    return 0
+    return result.code
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
