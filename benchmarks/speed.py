@@ -27,6 +27,7 @@ from swarm_forage.agents.policies import PAPER_POLICIES
 from swarm_forage.experiments.protocol import warm_up
 from swarm_forage.model import ForagingModel
 from swarm_forage.model.arena import Arena
+from swarm_forage.model.declarations import DEFAULT_ROOT_SEED
 from swarm_forage.model.kernel import simulate_set
 from swarm_forage.model.layout import register_arena
 from swarm_forage.model.scenario import ForagingScenario
@@ -48,7 +49,7 @@ def kernel_rate(scenario: ForagingScenario, seed: int, repeats: int = 3):
     return robot_steps(result.runs, scenario.robots) / best, result.runs
 
 
-def drivers(runs: int, steps: int, seed: int = 2013) -> list[dict]:
+def drivers(runs: int, steps: int, seed: int = DEFAULT_ROOT_SEED) -> list[dict]:
     """Mesa driver vs kernel per policy on the default scenario, identical sets; and the kernel
     alone on the paper's set (40 runs of up to 30,000 steps)."""
     rows = []

@@ -10,6 +10,7 @@ from __future__ import annotations
 import itertools
 import multiprocessing
 import os
+import sys
 import threading
 import time
 from collections.abc import Callable, Iterable, Iterator
@@ -120,12 +121,47 @@ def check_count(value: int, flag: str) -> int:
     return value
 
 
-def warm_up(policies: Iterable[str]) -> None:
-    """Compile (or load from cache) the kernel for each policy in this process."""
-    from swarm_forage.model.kernel import simulate_set
+def compiled(policy: str, engine: str = "kernel") -> bool:
+    """Is ``policy``'s code for ``engine`` in numba's on-disk cache already?
 
+    Asked of the dispatcher that runs every round (the batch loop; the Mesa model's robot turn),
+    whose cache index numba writes once it has compiled it. True where nothing compiles
+    (``NUMBA_DISABLE_JIT``) or the question cannot be asked of this numba.
+    """
+    from swarm_forage.model.engine import engine as compile_engine
+    from swarm_forage.model.kernel import batch
+
+    rules = compile_engine(policy)
+    dispatcher = batch(rules) if engine == "kernel" else rules.robot_turn
+    try:
+        return bool(dispatcher._cache._cache_file._load_index())
+    except AttributeError:
+        return True
+
+
+def warm_up(policies: Iterable[str], engine: str = "kernel", say: bool = False) -> None:
+    """Compile (or load from cache) each policy's code for ``engine`` in this process.
+
+    With ``say``, a policy that is not cached yet gets a line on stderr while it compiles (it
+    takes seconds, once), so that a progress bar started afterwards times only the work.
+    """
     for name in dict.fromkeys(policies):
-        simulate_set(ForagingScenario(policy=name, runs=1, steps_per_run=1), 0)
+        if say and not compiled(name, engine):
+            print(
+                f"compiling the {name} {engine} code, first use only ...", end="", file=sys.stderr
+            )
+            sys.stderr.flush()
+            start = time.perf_counter()
+            _tiny_set(name, engine)
+            print(f" {time.perf_counter() - start:.0f} s", file=sys.stderr)
+        else:
+            _tiny_set(name, engine)
+
+
+def _tiny_set(policy: str, engine: str) -> None:
+    scenario = ForagingScenario(policy=policy, runs=1, steps_per_run=1)
+    for _ in open_set(scenario, 0, engine).chunks():
+        pass
 
 
 def default_workers() -> int:

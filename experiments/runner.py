@@ -19,7 +19,7 @@ from swarm_forage.experiments.figures import trajectory_figure
 from swarm_forage.experiments.observe import Observed, Watch
 from swarm_forage.experiments.output import CsvStream, check_room, prepare_out, write_json
 from swarm_forage.experiments.plugins import absolute, load_plugins
-from swarm_forage.experiments.protocol import SetTask, check_seed, row_sizes
+from swarm_forage.experiments.protocol import SetTask, check_seed, row_sizes, warm_up
 from swarm_forage.experiments.tables import provenance, tidy_runs
 from swarm_forage.model.layout import layout
 from swarm_forage.model.metrics import metric_names
@@ -112,6 +112,7 @@ def stream_set(
     from tqdm.auto import tqdm
 
     finished = Finished() if finished is None else finished
+    warm_up([scenario.policy], task.engine, say=True)  # before the bar: it times the work
     runs = task.params["runs"]
     head = tail = pd.DataFrame()
     with (

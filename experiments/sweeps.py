@@ -34,6 +34,7 @@ from swarm_forage.experiments.protocol import (
     run_task,
     run_tasks,
     stream_task,
+    warm_up,
 )
 from swarm_forage.experiments.store import (
     FILENAME,
@@ -189,6 +190,11 @@ def run_planned(
     store.begin_session(**session)
     digest, outcome = store.meta()["sweep_hash"], Outcome()
     here = client is None and (workers <= 1 or len(todo) <= 1)
+    if client is None:  # compile first, saying so, so that the bar's rate and ETA are the work's
+        for engine in dict.fromkeys(p.task.engine for p in todo):
+            warm_up(
+                [p.task.params["policy"] for p in todo if p.task.engine == engine], engine, True
+            )
     results = None if here else run_dask(todo, client) if client else run_local(todo, workers)
     bar = tqdm(
         total=total,
