@@ -60,6 +60,9 @@ OTHER_WORDS = {
     "__pycache__": "Python's folder of compiled files, where numba caches too",
     "robot_0": "an agent's name in the environments (robot_<k>)",
     "my_policies.py": "the file the README's plugin example asks the reader to write",
+    "ci": "the hypothesis settings profile tests/conftest.py registers and loads",
+    ".hypothesis/": "hypothesis' own folder of examples (its database)",
+    "lint-imports": "import-linter's command",
 }
 # What the synopses write for a value the reader supplies.
 PLACEHOLDERS = {"FILE", "DIR", "OUT", "ADDR", "SPEC", "N"}
