@@ -1,12 +1,14 @@
-"""Kernel speed of this tree beside another revision's, measured in one run, interleaved.
+"""Compile time, kernel and Mesa driver speed of this tree beside another revision's, interleaved.
 
     python benchmarks/against.py e862f05            # or: make bench AGAINST=e862f05
 
-The other revision is checked out into a temporary git worktree. One worker process per tree
-loads its kernel; the two are asked in turn (ABAB...) for the robot-steps per second of each
-policy on the paper's set (40 runs x up to 30,000 steps, default scenario, seed 2013), best of
-``--repeats``, so that both see the same machine load. The two trees must give the same runs,
-or the comparison means nothing. A benchmark, not a test.
+The other revision is checked out into a temporary git worktree. One worker process per tree,
+each with an empty numba cache of its own, is asked in turn (ABAB...) for: each policy's cold
+compile (its kernel and the Mesa model's rules, first use); the kernel's robot-steps per second
+on the paper's set (40 runs x up to 30,000 steps, default scenario, seed 2013); and the Mesa
+driver's, DataCollector on (2 runs x up to 3,000 steps), best of ``--repeats``, so that both
+see the same machine load. The two trees must give the same runs, or the comparison means
+nothing. A benchmark, not a test.
 """
 
 from __future__ import annotations
@@ -33,30 +35,44 @@ WORKER = textwrap.dedent(
     if not (tree / "swarm_forage").is_dir():
         # the layout before swarm_forage (top-level packages)
         from model.kernel import simulate_set
+        from model.model import ForagingModel
         from model.scenario import ForagingScenario
     else:
         from swarm_forage.model.kernel import simulate_set
+        from swarm_forage.model.model import ForagingModel
         from swarm_forage.model.scenario import ForagingScenario
+    source = sys.modules[simulate_set.__module__].__file__
     for line in sys.stdin:
-        policy, repeats = line.split()
-        scenario = ForagingScenario(policy=policy)
-        simulate_set(ForagingScenario(policy=policy, runs=1, steps_per_run=10), 0)  # compile
-        best, runs = float("inf"), None
-        for _ in range(int(repeats)):
+        what, policy, repeats = line.split()
+        tiny = ForagingScenario(policy=policy, runs=1, steps_per_run=10)
+        if what == "compile":  # the first use in this process, its cache folder empty
             start = time.perf_counter()
-            result = simulate_set(scenario, 2013)
-            best = min(best, time.perf_counter() - start)
-            runs = result.runs
-        steps = int(runs["steps"].sum()) * scenario.robots
-        digest = runs[["steps", "pucks_home", "collisions"]].to_numpy().sum(axis=0).tolist()
-        source = sys.modules[simulate_set.__module__].__file__
-        print(json.dumps({"rate": steps / best, "check": digest, "source": source}), flush=True)
+            simulate_set(tiny, 0)
+            ForagingModel(scenario=tiny).run_set()
+            answer = {"seconds": time.perf_counter() - start, "check": [], "source": source}
+        else:
+            simulate_set(tiny, 0)
+            best, runs = float("inf"), None
+            for _ in range(int(repeats)):
+                start = time.perf_counter()
+                if what == "kernel":  # the paper's set
+                    scenario = ForagingScenario(policy=policy)
+                    runs = simulate_set(scenario, 2013).runs
+                else:  # the Mesa model, DataCollector on, a shorter set
+                    scenario = ForagingScenario(policy=policy, runs=2, steps_per_run=3000, rng=2013)
+                    runs = ForagingModel(scenario=scenario).run_set()
+                best = min(best, time.perf_counter() - start)
+            steps = int(runs["steps"].sum()) * scenario.robots
+            check = runs[["steps", "pucks_home", "collisions"]].to_numpy().sum(axis=0).tolist()
+            answer = {"rate": steps / best, "check": check, "source": source}
+        print(json.dumps(answer), flush=True)
     """
 )
 
 
-def worker(tree: Path) -> subprocess.Popen:
-    env = {**os.environ, "PYTHONDONTWRITEBYTECODE": "1"}
+def worker(tree: Path, cache: Path) -> subprocess.Popen:
+    # an empty numba cache of its own: the first use of each policy is a cold compile
+    env = {**os.environ, "PYTHONDONTWRITEBYTECODE": "1", "NUMBA_CACHE_DIR": str(cache)}
     return subprocess.Popen(
         [sys.executable, "-c", WORKER, str(tree)],
         stdin=subprocess.PIPE,
@@ -79,8 +95,8 @@ def readable(tree: Path, revision: str) -> None:
         )
 
 
-def ask(proc: subprocess.Popen, policy: str, repeats: int) -> dict:
-    proc.stdin.write(f"{policy} {repeats}\n")
+def ask(proc: subprocess.Popen, what: str, policy: str, repeats: int = 1) -> dict:
+    proc.stdin.write(f"{what} {policy} {repeats}\n")
     proc.stdin.flush()
     line = proc.stdout.readline()
     if not line:
@@ -117,32 +133,52 @@ def main() -> None:
             if args.versus:
                 readable(other, args.versus)
             mine = other if args.versus else ROOT
-            before, after = worker(tree), worker(mine)
-            print(f"kernel robot-steps/s, paper's set, best of {args.repeats} x {args.rounds}")
+            caches = Path(tmp) / "cache-before", Path(tmp) / "cache-after"
+            before, after = worker(tree, caches[0]), worker(mine, caches[1])
             label = args.versus or "this tree"
-            print(f"| policy | {args.revision} | {label} | change |\n|---|---|---|---|")
-            changes = []
-            for policy in args.policies or PAPER_POLICIES:
+            policies = args.policies or PAPER_POLICIES
+
+            def measured(what: str, policy: str) -> tuple[list[float], list[float]]:
                 old, new = [], []
-                for _ in range(args.rounds):
-                    a = ask(before, policy, args.repeats)
-                    b = ask(after, policy, args.repeats)
+                for _ in range(1 if what == "compile" else args.rounds):
+                    a = ask(before, what, policy, args.repeats)
+                    b = ask(after, what, policy, args.repeats)
                     for answer, own, name in ((a, tree, args.revision), (b, mine, label)):
                         if not Path(answer["source"]).resolve().is_relative_to(own.resolve()):
                             raise SystemExit(f"{name}'s worker ran {answer['source']}")
                     if a["check"] != b["check"]:
                         raise SystemExit(f"{policy}: the two trees give different runs")
-                    old.append(a["rate"])
-                    new.append(b["rate"])
-                change = max(new) / max(old) - 1
-                changes.append(change)
-                print(
-                    f"| {policy} | {max(old) / 1e6:.2f} M | {max(new) / 1e6:.2f} M "
-                    f"| {change:+.1%} |",
-                    flush=True,
-                )
-            changes.sort()
-            print(f"| **median** | | | **{changes[len(changes) // 2]:+.1%}** |")
+                    key = "seconds" if what == "compile" else "rate"
+                    old.append(a[key])
+                    new.append(b[key])
+                return old, new
+
+            print("cold compile (kernel and Mesa model, empty numba cache), in policy order")
+            print(f"| policy | {args.revision} | {label} |\n|---|---|---|")
+            totals = [0.0, 0.0]
+            for policy in policies:
+                (old,), (new,) = measured("compile", policy)
+                totals = [totals[0] + old, totals[1] + new]
+                print(f"| {policy} | {old:.1f} s | {new:.1f} s |", flush=True)
+            print(f"| **all** | **{totals[0]:.0f} s** | **{totals[1]:.0f} s** |\n")
+            for what, title, unit, scale in (
+                ("kernel", "kernel robot-steps/s, paper's set", "M", 1e6),
+                ("mesa", "Mesa driver robot-steps/s, DataCollector on, 2 x 3000", "k", 1e3),
+            ):
+                print(f"{title}, best of {args.repeats} x {args.rounds}, interleaved")
+                print(f"| policy | {args.revision} | {label} | change |\n|---|---|---|---|")
+                changes = []
+                for policy in policies:
+                    old, new = measured(what, policy)
+                    change = max(new) / max(old) - 1
+                    changes.append(change)
+                    print(
+                        f"| {policy} | {max(old) / scale:.2f} {unit} | {max(new) / scale:.2f} "
+                        f"{unit} | {change:+.1%} |",
+                        flush=True,
+                    )
+                changes.sort()
+                print(f"| **median** | | | **{changes[len(changes) // 2]:+.1%}** |\n")
             for proc in (before, after):
                 proc.stdin.close()
                 proc.wait()
