@@ -338,3 +338,71 @@ def test_a_policy_agent_sets_the_learners_parameters_and_no_others():
             with pytest.raises(UsageError, match=f"{param.name} is the environment's parameter"):
                 PolicyAgent("greedy", env, "robot_0", **{param.name: value})
     assert PolicyAgent("greedy", env, "robot_0", alpha=0.3).scenario.alpha == 0.3
+
+
+# --- how an episode ends: exactly one of termination and truncation ------------------------
+
+CORRIDOR = "RP..\n"  # one robot at home (R), its puck one cell east: a run it soon wins
+
+
+@pytest.fixture
+def corridor(tmp_path) -> dict:
+    path = tmp_path / "corridor.txt"
+    path.write_text(CORRIDOR)
+    return {"map": str(path), "robots": 1, "pucks": 1}
+
+
+def aec_ending(**params) -> tuple[dict, dict]:
+    env = foraging_v0.env(**params)
+    env.reset(seed=3)
+    rng = np.random.default_rng(3)
+    terminations, truncations = {}, {}
+    for agent in env.agent_iter():
+        _, _, terminated, truncated, _ = env.last()
+        if terminated or truncated:
+            terminations[agent], truncations[agent] = terminated, truncated
+            env.step(None)
+        else:
+            env.step(int(rng.integers(4)))
+    return terminations, truncations
+
+
+def parallel_ending(**params) -> tuple[dict, dict]:
+    env = foraging_v0.parallel_env(**params)
+    env.reset(seed=3)
+    rng = np.random.default_rng(3)
+    while env.agents:
+        actions = {agent: int(rng.integers(4)) for agent in env.agents}
+        _, _, terminations, truncations, _ = env.step(actions)
+    return terminations, truncations
+
+
+def single_ending(**params) -> tuple[dict, dict]:
+    env = SingleRobotEnv(**params)
+    env.reset(seed=3)
+    rng = np.random.default_rng(3)
+    terminated = truncated = False
+    while not (terminated or truncated):
+        _, _, terminated, truncated, _ = env.step(int(rng.integers(4)))
+    return {"robot_0": terminated}, {"robot_0": truncated}
+
+
+@pytest.mark.parametrize("ending", [aec_ending, parallel_ending, single_ending])
+def test_a_won_run_terminates_and_is_not_truncated(ending, corridor):
+    terminations, truncations = ending(**corridor)
+    assert terminations == {"robot_0": True} and truncations == {"robot_0": False}
+
+
+@pytest.mark.parametrize("ending", [aec_ending, parallel_ending, single_ending])
+def test_a_spent_budget_truncates_and_does_not_terminate(ending, corridor):
+    # one round: the puck cannot be picked up and carried home in a single move
+    terminations, truncations = ending(**corridor, max_cycles=1)
+    assert terminations == {"robot_0": False} and truncations == {"robot_0": True}
+
+
+@pytest.mark.parametrize("ending", [aec_ending, parallel_ending])
+def test_every_agent_of_a_swarm_sees_the_same_one_ending(ending):
+    won = aec_ending if ending is aec_ending else parallel_ending
+    terminations, truncations = won(max_cycles=3)  # the default world: three robots, 3 rounds
+    assert set(terminations) == {"robot_0", "robot_1", "robot_2"}
+    assert all(truncations.values()) and not any(terminations.values())
