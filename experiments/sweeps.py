@@ -192,9 +192,8 @@ def run_planned(
     here = client is None and (workers <= 1 or len(todo) <= 1)
     if client is None:  # compile first, saying so, so that the bar's rate and ETA are the work's
         for engine in dict.fromkeys(p.task.engine for p in todo):
-            warm_up(
-                [p.task.params["policy"] for p in todo if p.task.engine == engine], engine, True
-            )
+            policies = [p.task.params["policy"] for p in todo if p.task.engine == engine]
+            warm_up(policies, engine, say=True, workers=1 if here else workers, here=here)
     results = None if here else run_dask(todo, client) if client else run_local(todo, workers)
     bar = tqdm(
         total=total,
