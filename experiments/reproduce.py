@@ -52,8 +52,8 @@ from swarm_forage.model.metrics import table_metrics
 from swarm_forage.model.scenario import ForagingScenario
 from swarm_forage.paths import results_dir
 
-QUICK = {"sets": 2, "runs": 5, "steps": 3000}
-FULL = {"sets": 10, "runs": 40, "steps": 30_000}
+QUICK = {"sets": 2, "runs": 5, "steps_per_run": 3000}
+FULL = {"sets": 10, "runs": 40, "steps_per_run": 30_000}
 NAME = "reproduce"  # the sweep's name: its store's, and every run's ``sweep`` label
 
 
@@ -74,7 +74,7 @@ class Reproduction:
 def reproduce(
     sets: int | None = None,
     runs: int | None = None,
-    steps: int | None = None,
+    steps_per_run: int | None = None,
     policies: list[str] | None = None,
     seed: int | None = None,
     workers: int | None = None,
@@ -93,7 +93,7 @@ def reproduce(
     preset = QUICK if quick else FULL
     sets = preset["sets"] if sets is None else sets
     runs = preset["runs"] if runs is None else runs
-    steps = preset["steps"] if steps is None else steps
+    steps = preset["steps_per_run"] if steps_per_run is None else steps_per_run
     seed = DEFAULT_ROOT_SEED if seed is None else seed
     policies = list(dict.fromkeys(policies or PAPER_POLICIES))
     extra = dict(params or {})
@@ -121,7 +121,7 @@ def reproduce(
     arguments = {
         "sets": sets,
         "runs": runs,
-        "steps": steps,
+        "steps": steps,  # so named in the stores older reproduces made (their hash)
         "policies": policies,
         "seed": seed,
         "engine": engine,

@@ -91,7 +91,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     result = reproduce(
         sets=args.sets,
         runs=args.runs,
-        steps=args.steps_per_run,
+        steps_per_run=args.steps_per_run,
         policies=policies or None,
         seed=args.seed,
         workers=args.workers,

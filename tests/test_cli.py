@@ -245,5 +245,5 @@ def test_reproduce_takes_runs_and_steps_as_its_presets_overrides(monkeypatch):
     monkeypatch.setattr(reproduce, "reproduce", fake_reproduce)
     args = ["reproduce", "--runs", "3", "--world", "calibrated", "--param", "alpha=0.2"]
     assert main(args) == 130
-    assert (seen["runs"], seen["steps"], seen["seed"]) == (3, None, 2013)
+    assert (seen["runs"], seen["steps_per_run"], seen["seed"]) == (3, None, 2013)
     assert seen["params"] == {"alpha": 0.2, "world": "calibrated"}
