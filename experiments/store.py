@@ -91,6 +91,17 @@ def stored_run(frame: pd.DataFrame) -> Callable[[Any], str]:
     return describe
 
 
+def _column_default(column: str) -> str:
+    """`` DEFAULT value`` for a declared parameter's column (its declared default), else ""."""
+    param = PARAMETERS.get(column)
+    if param is None or param.default is None:
+        return ""
+    value = param.default
+    if isinstance(value, str):
+        return " DEFAULT '" + value.replace("'", "''") + "'"
+    return f" DEFAULT {int(value) if isinstance(value, bool) else value!r}"
+
+
 def _ddl() -> str:
     run_table = ", ".join(f'"{c}" {sql_type(c)}' for c in run_columns())
     return f"""
@@ -164,11 +175,16 @@ class Store:
             for statement in _ddl().split(";"):
                 if statement.strip():
                     self.db.execute(statement)
-            # a parameter or metric declared since the folder was made gets its column
+            # a parameter or metric declared since the folder was made gets its column; a
+            # parameter's stored runs get its default, which is what the model did before it
+            # was declared (a reading's default is the model's behaviour until then)
             have = {r[1] for r in self.db.execute("PRAGMA table_info(runs)")}
             for column in run_columns():
                 if column not in have:
-                    self.db.execute(f'ALTER TABLE runs ADD COLUMN "{column}" {sql_type(column)}')
+                    default = _column_default(column)
+                    self.db.execute(
+                        f'ALTER TABLE runs ADD COLUMN "{column}" {sql_type(column)}{default}'
+                    )
             rows = {**meta, "schema": str(SCHEMA)}
             if not old:
                 rows["created"] = now()

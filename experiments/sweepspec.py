@@ -145,7 +145,14 @@ def task_key(params: dict[str, Any], seed: int, engine: str) -> str:
     resumed with results of the old one.
     """
     layout = layout_digest(ForagingScenario(**params))
-    content = {"params": params, "seed": seed, "engine": engine, "layout": layout}
+    # a reading at its default is what the model did before the reading was declared: left
+    # out, so that stores from before it resume with the same keys
+    keyed = {
+        k: v
+        for k, v in params.items()
+        if not (k in PARAMETERS and PARAMETERS[k].reading and v == PARAMETERS[k].default)
+    }
+    content = {"params": keyed, "seed": seed, "engine": engine, "layout": layout}
     text = json.dumps(content, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:20]
 

@@ -44,6 +44,9 @@ class Param:
     choices: tuple[str, ...] = ()
     optional: bool = False
     none_means: str = ""
+    #: a reading of the paper where its text is ambiguous (docs/model.md, "Readings"); its
+    #: default is what the model did before the reading was declared
+    reading: bool = False
     learner: bool = False
     extra: dict[str, Any] = field(default_factory=dict, compare=False, repr=False)
 

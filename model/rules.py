@@ -146,8 +146,29 @@ def sample_weights(w0, w1, w2, w3, rng):
 
 @rule
 def temperature(t_max, decay, t):
-    """Paper eq. (6): T = Tmax * exp(-d t) + 1."""
+    """Paper eq. (6) read in closed form: T = Tmax * exp(-d t) + 1."""
     return t_max * math.exp(-decay * t) + 1.0
+
+
+@rule
+def temperature_recursive(t_max, decay, n):
+    """Paper eq. (6) read as a recursion, "Tnew = e^-dt Tmax + 1" applied at each decision:
+    T <- exp(-d) T + 1 from T = Tmax, after ``n`` decisions. Summed in closed form,
+    T = Tmax exp(-d n) + (1 - exp(-d n)) / (1 - exp(-d)), which settles at 1 / (1 - exp(-d))
+    (about 112 for d = 0.009); with d = 0 it grows by 1 a decision."""
+    if decay == 0.0:
+        return t_max + n
+    fade = math.exp(-decay * n)
+    return t_max * fade + (1.0 - fade) / (1.0 - math.exp(-decay))
+
+
+@rule
+def schedule(params, t):
+    """The temperature of Boltzmann and simulated annealing at clock ``t`` (time-steps), by
+    the reading of eq. (6) their ``temperature_form`` names (0 closed, 1 recursive)."""
+    if params.temperature_form == 1:
+        return temperature_recursive(params.t_max, params.decay, t // params.move_steps)
+    return temperature(params.t_max, params.decay, t)
 
 
 # --- sensing and moving ---------------------------------------------------------------------

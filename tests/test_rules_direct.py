@@ -457,7 +457,7 @@ SIGHT = Sight((1, 1, 2, 0), (2, 0, 1, 1), (0, 0, 0, 0))
 
 def test_boltzmann_samples_from_the_softmax_at_the_policy_temperature():
     q = np.array([2.0, 8.0, -1.0, 4.0])
-    params = Boltzmann.Params(t_max=3.0, decay=0.25)
+    params = Boltzmann.Params(t_max=3.0, decay=0.25, temperature_form=0, move_steps=1)
     for seed, t in zip(range(30), [0, 4, 9] * 10, strict=True):
         temp = 3.0 * math.exp(-0.25 * t) + 1.0
         w = np.exp((q - q.max()) / temp)
@@ -469,7 +469,7 @@ def test_boltzmann_samples_from_the_softmax_at_the_policy_temperature():
 
 def test_simulated_annealing_accepts_the_trial_by_the_metropolis_rule():
     q = np.array([2.0, 8.0, -1.0, 4.0])
-    params = SimulatedAnnealing.Params(t_max=5.0, decay=0.1)
+    params = SimulatedAnnealing.Params(t_max=5.0, decay=0.1, temperature_form=0, move_steps=1)
     for seed, t in zip(range(40), [0, 3, 20, 7] * 10, strict=True):
         u_trial, u_accept = draws(seed, 2)  # the greedy choice has no tie: no draw
         trial = int(u_trial * 4)

@@ -132,7 +132,9 @@ def test_forage_run_computes_its_set_once(tmp_path, monkeypatch, engine):
     out = tmp_path / "run"
     args = ["run", "--runs", "3", "--steps", "200", "--engine", engine, "--events"]
     assert main([*args, "--out", str(out)]) == 0
-    assert len(opened) == 1  # runs.csv, events.csv and trajectory.png from one pass
+    # runs.csv, events.csv and trajectory.png from one pass (a first use also compiles the
+    # policy on a one-step set: not this one)
+    assert [args[0].runs for args in opened if args[0].steps_per_run > 1] == [3]
     meta = json.loads((out / "provenance.json").read_text())
     assert meta["status"] == "complete" and meta["runs_finished"] == 3
     assert meta["files"] == ["runs.csv", "events.csv", "trajectory.png"]

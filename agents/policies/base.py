@@ -97,7 +97,7 @@ class Policy:
     @classmethod
     def pack(cls, scenario: ForagingScenario) -> Any:
         """The record ``choose`` and ``learn`` read: ``params.epsilon`` and so on."""
-        values = {p.name: _plain(getattr(scenario, p.name)) for p in cls.PARAMS}
+        values = {p.name: _plain(getattr(scenario, p.name), p) for p in cls.PARAMS}
         values.update(cls.derive(scenario))
         return cls.Params(**values)
 
@@ -127,8 +127,11 @@ class Policy:
         return table, memory
 
 
-def _plain(value: Any) -> Any:
-    """A parameter value as numba should see it: None stays (``derive`` replaces it)."""
+def _plain(value: Any, param: Param) -> Any:
+    """A parameter value as numba should see it: a choice as its index in ``choices`` (compiled
+    rules compare numbers, not text); None stays (``derive`` replaces it)."""
+    if param.choices and isinstance(value, str):
+        return param.choices.index(value)
     if isinstance(value, np.generic):
         return value.item()
     return value

@@ -5,7 +5,7 @@ import math
 from swarm_forage.agents.policies.base import Policy
 from swarm_forage.model.jit import rule
 from swarm_forage.model.params import Param
-from swarm_forage.model.rules import max_q, sample_weights, temperature
+from swarm_forage.model.rules import max_q, sample_weights, schedule
 
 T_MAX = Param(
     "t_max",
@@ -25,24 +25,42 @@ DECAY = Param(
     source="eq. 6; 0.009 (section V)",
     low=0.0,
 )
+TEMPERATURE_FORM = Param(
+    "temperature_form",
+    str,
+    "closed",
+    label="eq. (6) read as",
+    doc="reading: T = Tmax exp(-d t) + 1 (closed), or T <- exp(-d) T + 1 at each decision "
+    "from Tmax (recursive); Boltzmann and simulated annealing",
+    source='eq. 6, "Tnew = e^-dt Tmax + 1" (reading R2)',
+    choices=("closed", "recursive"),
+    reading=True,
+)
 
 
 class Boltzmann(Policy):
     """Boltzmann distribution (BD), paper eqs. (4)-(6).
 
     P(a) = exp(Q(s,a)/T) / sum_b exp(Q(s,b)/T), with T = Tmax exp(-d t) + 1 (Tmax = 500,
-    d = 0.009, t the time-step within the run). Q is shifted by its maximum before
+    d = 0.009, t the time-step within the run), or T from the recursive reading of eq. (6)
+    (``temperature_form``, ``rules.schedule``). Q is shifted by its maximum before
     exponentiating, which leaves P unchanged and keeps exp finite.
     """
 
     NAME = "boltzmann"
-    PARAMS = (T_MAX, DECAY)
+    PARAMS = (T_MAX, DECAY, TEMPERATURE_FORM)
+    DERIVED = ("move_steps",)
     CAPABILITIES = frozenset({"clock"})
+
+    @classmethod
+    def derive(cls, scenario):
+        # the recursive reading counts decisions: one a move of move_steps time-steps
+        return {"move_steps": int(scenario.move_steps)}
 
     @staticmethod
     @rule
     def choose(me, sight, params, t, rng):
-        cool = 1.0 / temperature(params.t_max, params.decay, t)
+        cool = 1.0 / schedule(params, t)
         q = me.q[me.x, me.z, me.g]
         top = max_q(me.q, me.x, me.z, me.g)
         return sample_weights(

@@ -3,21 +3,23 @@
 import math
 
 from swarm_forage.agents.policies.base import Policy
-from swarm_forage.agents.policies.boltzmann import DECAY, T_MAX
+from swarm_forage.agents.policies.boltzmann import DECAY, T_MAX, TEMPERATURE_FORM, Boltzmann
 from swarm_forage.model.jit import rule
-from swarm_forage.model.rules import N_ACTIONS, greedy_action, random_index, temperature
+from swarm_forage.model.rules import N_ACTIONS, greedy_action, random_index, schedule
 
 
 class SimulatedAnnealing(Policy):
     """Simulated annealing (SA, Guo et al. 2004), paper eqs. (6)-(8).
 
     Draw a random action a_r; take it if xi <= exp((Q(s,a_r) - Q(s,a_g)) / T), else the greedy
-    a_g. T follows eq. (6) as for Boltzmann, from Tmax = 500.
+    a_g. T follows eq. (6) as for Boltzmann (either reading), from Tmax = 500.
     """
 
     NAME = "simulated-annealing"
-    PARAMS = (T_MAX, DECAY)
+    PARAMS = (T_MAX, DECAY, TEMPERATURE_FORM)
+    DERIVED = Boltzmann.DERIVED
     CAPABILITIES = frozenset({"clock"})
+    derive = Boltzmann.derive
 
     @staticmethod
     @rule
@@ -25,7 +27,7 @@ class SimulatedAnnealing(Policy):
         q = me.q[me.x, me.z, me.g]
         trial = random_index(N_ACTIONS, rng)
         best = greedy_action(q, rng)
-        temp = temperature(params.t_max, params.decay, t)
+        temp = schedule(params, t)
         if rng.random() <= math.exp((q[trial] - q[best]) / temp):
             return trial
         return best
