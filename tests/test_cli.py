@@ -247,3 +247,16 @@ def test_reproduce_takes_runs_and_steps_as_its_presets_overrides(monkeypatch):
     assert main(args) == 130
     assert (seen["runs"], seen["steps_per_run"], seen["seed"]) == (3, None, 2013)
     assert seen["params"] == {"alpha": 0.2, "world": "calibrated"}
+
+
+def test_a_first_use_says_it_compiles_before_the_progress_bar_and_a_second_does_not(tmp_path):
+    # an empty numba cache of its own: what a fresh install sees
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    args = ["run", "--policy", "greedy", "--runs", "1", "--steps", "50", "--out", str(tmp_path)]
+    first = subprocess.run([*FORAGE, *args], capture_output=True, text=True, env=env, timeout=600)
+    assert first.returncode == 0, first.stderr
+    said = "compiling the greedy kernel code, first use only ..."
+    assert said in first.stderr
+    assert first.stderr.index(said) < first.stderr.index("greedy set")
+    again = subprocess.run([*FORAGE, *args], capture_output=True, text=True, env=env, timeout=600)
+    assert again.returncode == 0 and "compiling" not in again.stderr  # cached now

@@ -154,12 +154,6 @@ def test_an_own_parameter_works_from_param(plugin_file, tmp_path):
     assert result.returncode == 0, result.stderr
     runs = pd.read_csv(out / "runs.csv")
     assert (runs["wander"] == 0.25).all() and (runs["policy"] == "greedy-homing").all()
-    # a new policy compiles on first use, and says so before the progress bar starts
-    said = "compiling the greedy-homing kernel code, first use only ..."
-    assert said in result.stderr
-    assert result.stderr.index(said) < result.stderr.index("greedy-homing set")
-    again = subprocess.run(cmd, capture_output=True, text=True, check=False)
-    assert again.returncode == 0 and "compiling" not in again.stderr  # cached now
     without = subprocess.run(
         [*FORAGE, "run", "--param", "wander=0.25", "--out", str(out)],
         capture_output=True,
