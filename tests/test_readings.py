@@ -16,7 +16,7 @@ from swarm_forage.experiments.sweepspec import task_key
 from swarm_forage.model.check import compare
 from swarm_forage.model.rules import schedule, temperature_recursive
 from swarm_forage.model.scenario import PARAMETERS, ForagingScenario
-from tests.test_rules_direct import SIGHT, draws, robot
+from tests.test_rules_direct import SIGHT, drawn, draws, robot
 
 
 def test_the_recursive_temperature_is_the_recursion_applied_at_each_decision():
@@ -59,10 +59,8 @@ def test_probability_matching_weighs_negative_q_as_its_reading_says(reading, wei
     p = 0.1 + (1 - 4 * 0.1) * w / w.sum()
     assert p.sum() == pytest.approx(1.0)
     for seed in range(40):
-        u = draws(seed, 1)[0] * p.sum()
-        expected = min(int(np.searchsorted(np.cumsum(p), u, side="right")), 3)
         got = ProbabilityMatching.choose(robot(q), SIGHT, params, 0, np.random.default_rng(seed))
-        assert got == expected
+        assert got == drawn(p, seed)
 
 
 def test_clipped_probability_matching_is_uniform_when_no_q_is_positive():

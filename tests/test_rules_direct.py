@@ -79,6 +79,12 @@ def draws(seed: int, n: int) -> list[float]:
     return list(np.random.default_rng(seed).random(n))
 
 
+def drawn(p: np.ndarray, seed: int) -> int:
+    """The action ``sample_weights`` draws with weights ``p`` from ``default_rng(seed)``."""
+    u = draws(seed, 1)[0] * p.sum()
+    return min(int(np.searchsorted(np.cumsum(p), u, side="right")), 3)
+
+
 # --- rewards ------------------------------------------------------------------------------------
 
 
@@ -499,10 +505,8 @@ def test_probability_matching_floor_comes_from_the_penalties_and_gamma():
     w = np.maximum(q - params.floor, 0.0)
     p = 0.05 + (1 - 4 * 0.05) * w / w.sum()
     for seed in range(30):
-        u = draws(seed, 1)[0] * p.sum()
-        expected = min(int(np.searchsorted(np.cumsum(p), u, side="right")), 3)
         got = ProbabilityMatching.choose(robot(q), SIGHT, params, 0, np.random.default_rng(seed))
-        assert got == expected
+        assert got == drawn(p, seed)
 
 
 def test_adaptive_pursuit_moves_at_beta_not_alpha_toward_its_own_p_min():
