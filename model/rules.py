@@ -165,9 +165,13 @@ def temperature_recursive(t_max, decay, n):
 @rule
 def schedule(params, t):
     """The temperature of Boltzmann and simulated annealing at clock ``t`` (time-steps), by
-    the reading of eq. (6) their ``temperature_form`` names (0 closed, 1 recursive)."""
+    the reading of eq. (6) their ``temperature_form`` names (0 closed, 1 recursive).
+
+    Recursive: a decision first updates T ("Tnew"), then uses it, so the decision after n
+    earlier ones (n = t / ``move_steps``) sees n + 1 updates and T >= 1, as in the closed form
+    (with Tmax = 0 the first T is 1, not 0)."""
     if params.temperature_form == 1:
-        return temperature_recursive(params.t_max, params.decay, t // params.move_steps)
+        return temperature_recursive(params.t_max, params.decay, t // params.move_steps + 1)
     return temperature(params.t_max, params.decay, t)
 
 

@@ -13,6 +13,7 @@ from swarm_forage.agents.policies.boltzmann import Boltzmann
 from swarm_forage.agents.policies.probability_matching import ProbabilityMatching
 from swarm_forage.cli import main
 from swarm_forage.experiments.sweepspec import task_key
+from swarm_forage.model import ForagingModel
 from swarm_forage.model.check import compare
 from swarm_forage.model.rules import schedule, temperature_recursive
 from swarm_forage.model.scenario import PARAMETERS, ForagingScenario
@@ -38,9 +39,30 @@ def test_the_schedule_reads_eq_6_as_declared_and_counts_decisions_in_moves():
         )
     )
     assert recursive.temperature_form == 1 and recursive.move_steps == 4
-    # 12 time-steps at 4 a move: 3 decisions
-    assert schedule.py_func(recursive, 12) == pytest.approx(temperature_recursive(50.0, 0.1, 3))
+    # 12 time-steps at 4 a move: 3 decisions made, and this one updates T first
+    assert schedule.py_func(recursive, 12) == pytest.approx(temperature_recursive(50.0, 0.1, 4))
+    assert schedule.py_func(recursive, 0) == pytest.approx(math.exp(-0.1) * 50.0 + 1.0)
     assert schedule.py_func(recursive, 12) != pytest.approx(schedule.py_func(closed, 12))
+
+
+def test_the_recursive_temperature_is_never_below_one():
+    # found by test_invariants_hold_at_every_step_of_any_world: Tmax = 0 gave T = 0 at the
+    # first decision, and Boltzmann divided by it
+    params = Boltzmann.pack(
+        ForagingScenario(policy="boltzmann", t_max=0.0, decay=0.0, temperature_form="recursive")
+    )
+    assert [schedule.py_func(params, t) for t in range(3)] == [1.0, 2.0, 3.0]
+    for policy in ("boltzmann", "simulated-annealing"):
+        model = ForagingModel(
+            policy=policy,
+            t_max=0.0,
+            decay=0.0,
+            temperature_form="recursive",
+            runs=2,
+            steps_per_run=5,
+            rng=0,
+        )
+        assert len(model.run_set()) == 2
 
 
 @pytest.mark.parametrize(
