@@ -158,8 +158,8 @@ def temperature_recursive(t_max, decay, n):
     (about 112 for d = 0.009); with d = 0 it grows by 1 a decision."""
     if decay == 0.0:
         return t_max + n
-    fade = math.exp(-decay * n)
-    return t_max * fade + (1.0 - fade) / (1.0 - math.exp(-decay))
+    # expm1, not 1 - exp: for a decay too small for 1 - exp(-d) to differ from 0 the sum is n
+    return t_max * math.exp(-decay * n) + math.expm1(-decay * n) / math.expm1(-decay)
 
 
 @rule

@@ -52,6 +52,9 @@ def test_the_recursive_temperature_is_never_below_one():
         ForagingScenario(policy="boltzmann", t_max=0.0, decay=0.0, temperature_form="recursive")
     )
     assert [schedule.py_func(params, t) for t in range(3)] == [1.0, 2.0, 3.0]
+    # a decay too small for 1 - exp(-d) to differ from 0 (a second such find): the sum is n
+    assert temperature_recursive(0.0, 3.6e-104, 3) == pytest.approx(3.0)
+    assert temperature_recursive(0.0, 1e300, 3) == pytest.approx(1.0)
     for policy in ("boltzmann", "simulated-annealing"):
         model = ForagingModel(
             policy=policy,
