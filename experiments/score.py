@@ -472,6 +472,45 @@ def summary_lines(table: pd.DataFrame, top: int = 5) -> list[str]:
     return lines
 
 
+def verdict_lines(
+    runs: pd.DataFrame, reading: dict[str, str], reference: pd.DataFrame | None = None
+) -> list[str]:
+    """The verdict under a reproduce's Table I: ``forage score`` of ``runs`` (one world) against
+    the paper's table, for the table's own ``reading`` of each column (reference column ->
+    metric), then for the best reading where that differs, each with its line on random search.
+    Results without every policy the paper ranks get one line saying they are not scored.
+    ``reference``: the paper's table unless given."""
+    reference = load_reference(None) if reference is None else reference
+    missing = [p for p in reference.dropna().index if p not in set(runs["policy"])]
+    if missing:
+        return [
+            "verdict: not scored (forage score needs every policy the table ranks; "
+            f"no {missing[0]!r})"
+        ]
+    table = score(runs, reference)
+    own = table
+    for column, metric in reading.items():
+        if f"measure_{column}" in own:
+            own = own[own[f"measure_{column}"] == metric]
+    shown = [("verdict (forage score)", own.iloc[0])] if len(own) else []
+    if not shown or table.iloc[0]["measures"] != shown[0][1]["measures"]:
+        shown.append(("best reading", table.iloc[0]))
+    lines = []
+    for label, row in shown:
+        held = [c[5:] for c in row.index if c.startswith("held_") and bool(row[c])]
+        taus = ", ".join(
+            f"{c[4:]} {row[c]:+.2f}" for c in row.index if c.startswith("tau_") and c != "tau_mean"
+        )
+        lines.append(
+            f"{label}, exploration read as {row.get('measure_exploration', '-')}: "
+            f"{row['findings_held']}/{row['findings']} findings held; tau {taus}; "
+            f"median |log(ours / paper)| {row['log_ratio_median']:.2f}"
+        )
+        lines.append("  held: " + (", ".join(held) or "none"))
+        lines.append("  " + beat_random_line(row))
+    return lines
+
+
 def score_command(
     results: Path | str,
     against: Path | str | None = None,

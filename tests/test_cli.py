@@ -260,3 +260,26 @@ def test_a_first_use_says_it_compiles_before_the_progress_bar_and_a_second_does_
     assert first.stderr.index(said) < first.stderr.index("greedy set")
     again = subprocess.run([*FORAGE, *args], capture_output=True, text=True, env=env, timeout=600)
     assert again.returncode == 0 and "compiling" not in again.stderr  # cached now
+
+
+def test_reproduce_prints_the_verdict_of_forage_score_under_its_table(tmp_path, capsys):
+    from swarm_forage.experiments.score import beat_random_line, load_reference, score
+
+    out = tmp_path / "out"
+    args = ["reproduce", "--sets", "3", "--runs", "2", "--steps", "400", "--workers", "1"]
+    assert main([*args, "--out", str(out)]) == 0
+    printed = capsys.readouterr().out.splitlines()
+    at = next(k for k, line in enumerate(printed) if line.startswith("verdict (forage score)"))
+    assert at > next(k for k, line in enumerate(printed) if line.startswith("| fifo-list |"))
+    # the verdict is forage score's row for the table's own readings (exploration: states)
+    table = score(pd.read_csv(out / "runs.csv"), load_reference(None))
+    row = table[table["measure_exploration"] == "explored_states"].iloc[0]
+    assert printed[at].startswith(
+        f"verdict (forage score), exploration read as explored_states: "
+        f"{row['findings_held']}/6 findings held; tau pucks_home {row['tau_pucks_home']:+.2f}"
+    )
+    assert printed[at + 2] == "  " + beat_random_line(row)
+    assert "verdict (forage score)" in (out / "table1.md").read_text()
+    # without every policy Table I ranks there is no verdict, and the line says why
+    assert main([*args, "--policies", "greedy", "rmax", "--out", str(tmp_path / "two")]) == 0
+    assert "verdict: not scored" in capsys.readouterr().out

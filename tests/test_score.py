@@ -419,3 +419,26 @@ def of(runs: pd.DataFrame, metric: str) -> float:
     if source is None:
         return float(runs.groupby("set")[metric].mean().mean())
     return float(runs.sort_values("run").groupby("set")[source].last().mean())
+
+
+def test_the_verdict_is_the_score_of_the_tables_own_reading_then_the_best(reference):
+    from swarm_forage.experiments.score import verdict_lines
+
+    runs = runs_frame()
+    row = score(runs, reference).iloc[0]
+    lines = verdict_lines(runs, {"pucks_home": "pucks_home", "collisions": "collisions"}, reference)
+    # the score above: A most pucks and A most collisions held; the table's reading is the
+    # only one here, so it is also the best and said once
+    assert lines == [
+        "verdict (forage score), exploration read as -: 2/4 findings held; tau pucks_home "
+        f"+0.33, collisions +1.00; median |log(ours / paper)| {row['log_ratio_median']:.2f}",
+        "  held: A_most_pucks_home, A_most_collisions",
+        "  " + beat_random_line(row),
+    ]
+    # a reading the results do not measure: only the best is shown
+    other = verdict_lines(runs, {"pucks_home": "explored_area"}, reference)
+    assert other[0].startswith("best reading, exploration read as -: 2/4 findings held")
+    # results without a policy the table ranks are not scored, in one line
+    assert verdict_lines(runs[runs["policy"] != "B"], {}, reference) == [
+        "verdict: not scored (forage score needs every policy the table ranks; no 'B')"
+    ]
