@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-from scipy import stats
+from scipy import special, stats
 
 from swarm_forage.errors import UsageError
 from swarm_forage.model.metrics import METRICS, SET_METRICS, metric_names
@@ -256,11 +256,14 @@ def one_sided_p(ours: np.ndarray, other: np.ndarray, most: bool) -> float:
     strictly ahead in every set, else 1."""
     if len(ours) < 2 or len(other) < 2:
         return 1.0
-    alternative = "greater" if most else "less"
-    with np.errstate(all="ignore"), warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # near-identical samples
-        result = stats.ttest_ind(ours, other, equal_var=False, alternative=alternative)
-    p = float(result.pvalue)
+    # Welch's test written out (scipy.stats.ttest_ind's formulas, equal_var=False): a score of
+    # thousands of worlds makes hundreds of thousands of these, and the wrapper costs 3 ms each
+    n1, n2 = len(ours), len(other)
+    with np.errstate(all="ignore"):
+        a, b = ours.var(ddof=1) / n1, other.var(ddof=1) / n2
+        t = (ours.mean() - other.mean()) / math.sqrt(a + b) if a + b > 0 else math.nan
+        df = (a + b) ** 2 / (a * a / (n1 - 1) + b * b / (n2 - 1)) if a + b > 0 else math.nan
+        p = float(special.stdtr(df, -t if most else t))
     if math.isnan(p):  # no spread in either: a lead only if strictly ahead in every set
         ahead = ours.min() > other.max() if most else ours.max() < other.min()
         p = 0.0 if ahead else 1.0

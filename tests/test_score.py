@@ -6,6 +6,7 @@ import contextlib
 import dataclasses
 import itertools
 import math
+import warnings
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -23,6 +24,7 @@ from swarm_forage.experiments.score import (
     holm,
     lead_holds,
     load_reference,
+    one_sided_p,
     score,
 )
 from swarm_forage.model.metrics import METRICS, SET_METRICS, metric_names
@@ -442,3 +444,24 @@ def test_the_verdict_is_the_score_of_the_tables_own_reading_then_the_best(refere
     assert verdict_lines(runs[runs["policy"] != "B"], {}, reference) == [
         "verdict: not scored (forage score needs every policy the table ranks; no 'B')"
     ]
+
+
+samples = st.lists(
+    st.floats(-1e3, 1e3, allow_nan=False).map(lambda x: round(x, 2)), min_size=2, max_size=12
+)
+
+
+@given(ours=samples, other=samples, most=st.booleans())
+def test_the_one_sided_welch_p_value_is_scipys(ours, other, most):
+    ours, other = np.array(ours), np.array(other)
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # near-identical samples
+        expected = stats.ttest_ind(
+            ours, other, equal_var=False, alternative="greater" if most else "less"
+        ).pvalue
+    p = one_sided_p(ours, other, most)
+    if math.isnan(expected):  # no spread on either side: a lead only if ahead in every set
+        ahead = ours.min() > other.max() if most else ours.max() < other.min()
+        assert p == (0.0 if ahead else 1.0)
+    else:
+        assert p == pytest.approx(expected, rel=1e-9, abs=1e-12)
