@@ -24,6 +24,7 @@ from swarm_forage.experiments.tables import run_columns
 from swarm_forage.model.jit import SOURCE_DIGEST
 from swarm_forage.model.metrics import table_metrics
 from swarm_forage.model.scenario import PARAMETERS
+from swarm_forage.paths import data_file
 
 ROOT = Path(__file__).resolve().parent.parent
 FORAGE = [sys.executable, "-m", "swarm_forage.cli"]
@@ -166,7 +167,9 @@ def test_tasks_within_a_round_are_spread_over_the_grid():
 
 def test_a_spec_written_as_toml_reads_back_to_the_same_spec_and_tasks(tmp_path):
     """``SweepSpec.to_toml`` is how reproduce leaves a sweep file ``forage sweep`` can run."""
-    specs = [load_spec(name) for name in ("tiny", "epsilon-vs-fifo", "calibration")]
+    shipped = sorted(p.stem for p in data_file("sweeps", "tiny.toml").parent.glob("*.toml"))
+    assert {"tiny", "calibration", "readings-pm"} <= set(shipped)
+    specs = [load_spec(name) for name in shipped]  # every shipped file loads and round-trips
     specs.append(
         parse_spec(
             {
