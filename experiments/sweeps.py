@@ -483,7 +483,9 @@ def export_frame(folder: Path, per: str = "run") -> pd.DataFrame:
         # a metric declared after some runs were stored is summarised once all have it
         summarised = [m for m in metrics if m not in late or runs[m].notna().all()]
         return per_set(runs, summarised)
-    dropped = [m for m in metric_columns() if m not in metrics]
+    # per run, a set metric (explored_states_set) is shown by the per-run column it is read from
+    shown = set(source_columns(metrics))
+    dropped = [m for m in metric_columns() if m not in shown]
     return runs.drop(columns=[m for m in dropped if m in runs])
 
 

@@ -133,7 +133,10 @@ def test_export_round_trips_every_stored_column_per_run_and_per_set(tmp_path_fac
         rows.values(), key=lambda pt: (pt[0].combination, pt[0].task.set_index, pt[0].key)
     )
     want = pd.concat([t for _, t in order], ignore_index=True).assign(rulebook=SOURCE_DIGEST)
-    shown = [m for m in metric_columns() if m in spec.metrics]
+    # a set metric (explored_states_set) has no per-run value: per run, its source is shown
+    sources = {m.name: m.source for m in SET_METRICS}
+    wanted = {sources.get(m, m) for m in spec.metrics}
+    shown = [m for m in metric_columns() if m in wanted]
     columns = [c for c in run_columns() if c not in metric_columns() or c in shown]
     want = want[[*columns, "sweep", "task", "rulebook"]]
     same_cells(export_frame(out), want)
