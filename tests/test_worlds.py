@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -16,6 +19,8 @@ from swarm_forage.model.params import Param
 from swarm_forage.model.scenario import ForagingScenario
 from swarm_forage.model.setup import set_up
 from swarm_forage.model.world import load_world, rasterise
+
+ROOT = Path(__file__).resolve().parent.parent
 
 
 def test_the_literal_world_is_todays_default_map_at_100_mm():
@@ -194,17 +199,17 @@ def test_the_drivers_agree_on_other_worlds(policy, setting):
     assert result.identical, result.mismatches
 
 
-def test_the_calibrated_world_is_the_literal_layout_with_the_studys_unknowns():
+def test_the_calibrated_world_is_the_literal_layout_with_the_studys_pick():
     literal, calibrated = (rasterise(load_world(name), 100) for name in ("literal", "calibrated"))
     for name in ("obstacle", "home", "puck_cells", "start_cells"):
         assert np.array_equal(getattr(literal, name), getattr(calibrated, name)), name
+    # the world and its readings are the second calibration study's pick, as its summary
+    # (docs/readings-summary.json, written by tools/readings_study.py report) records it
+    summary = json.loads((ROOT / "docs" / "readings-summary.json").read_text())
+    pick = {k: v for k, v in summary["stage2_selection"].items() if k != "measure"}
     scenario = ForagingScenario(world="calibrated")
-    assert (scenario.move_steps, scenario.cell_mm) == (32, 100)
-    assert (scenario.repulsion_scope, scenario.puck_placement, scenario.global_t) == (
-        "searching",
-        "fixed",
-        False,
-    )
+    assert {k: getattr(scenario, k) for k in pick} == pick
+    assert (scenario.cell_mm, scenario.global_t) == (100, False)
 
 
 def test_reproduce_runs_on_the_calibrated_world_and_records_it(tmp_path):
@@ -213,7 +218,7 @@ def test_reproduce_runs_on_the_calibrated_world_and_records_it(tmp_path):
     assert main([*args, "--workers", "1", "--policies", "fifo-list", "--out", str(out)]) == 0
     runs = pd.read_csv(out / "runs.csv")
     assert set(runs["world"]) == {"calibrated"}
-    # 640 time-steps at 32 per cell move: 20 decisions per robot and run
+    # a run's budget of 640 time-steps holds at most 640 / move_steps decisions per robot
     assert (runs["steps"] <= 640).all() and len(runs) == 4
     literal = tmp_path / "lit"
     args[2] = "literal"

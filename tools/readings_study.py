@@ -106,7 +106,11 @@ def runs_of(folder: Path) -> pd.DataFrame:
 
 
 def calibration_runs() -> pd.DataFrame:
-    return pd.concat([runs_of(RESULTS / f"readings-{part}") for part in PARTS], ignore_index=True)
+    runs = pd.concat([runs_of(RESULTS / f"readings-{part}") for part in PARTS], ignore_index=True)
+    for name in ("policy", *KNOBS):  # categories: a fraction of the memory, faster groups
+        if pd.api.types.is_string_dtype(runs[name]):
+            runs[name] = runs[name].astype("category")
+    return runs
 
 
 def choices() -> list[dict[str, str]]:
@@ -185,18 +189,96 @@ def confirm(args: argparse.Namespace) -> None:
             raise SystemExit(f"sweep {name} ended with code {code}")
 
 
+# --- stage two: the best of seed 2013, chosen again on two more calibration seeds -----------
+#
+# Declared after stage one's confirmation showed its pick (the best of 27,648 rows on one seed)
+# losing findings on every fresh seed: the winner's curse. Stage two takes stage one's best
+# STAGE2_CANDIDATES distinct worlds (seed 2013's ranking), runs them on two more calibration
+# seeds, and picks by the fewest findings held on any of the three calibration seeds, then
+# the mean, then mean tau. It never reads the confirmation seeds; its pick is confirmed on
+# 2016-2018 (which saw only stage one's pick, never used to choose) and on 2021 and 2022, new.
+
+STAGE2_CANDIDATES = 12
+STAGE2_SEEDS = (2019, 2020)
+STAGE2_CONFIRMATION = (2016, 2017, 2018, 2021, 2022)
+
+
+def _sweep_world(name: str, world: dict[str, Any], seed: int) -> Path:
+    spec = RESULTS / "specs" / f"{name}.toml"
+    spec.parent.mkdir(parents=True, exist_ok=True)
+    spec.write_text(spec_text(name, world, seed))
+    code = sweep(spec, out=RESULTS / name, workers=_workers())
+    if code:
+        raise SystemExit(f"sweep {name} ended with code {code}")
+    return RESULTS / name
+
+
+def candidates() -> list[dict[str, Any]]:
+    table = pd.read_csv(RESULTS / "readings-scores.csv")
+    # under the recursive form T is updated once a decision whether the clock counts
+    # time-steps or decisions (docs/model.md, R3): the same runs, one candidate
+    same = (table["temperature_form"] == "recursive") & (table["temperature_clock"] == "decisions")
+    top = table[~same].drop_duplicates(list(KNOBS)).head(STAGE2_CANDIDATES)
+    return [{k: _plain(row[k]) for k in KNOBS} for _, row in top.iterrows()]
+
+
+def stage2(args: argparse.Namespace) -> None:
+    reference = load_reference(None)
+    calibration = pd.read_csv(RESULTS / "readings-scores.csv")
+    rows = []
+    for k, world in enumerate(candidates(), 1):
+        mine = calibration
+        for name, value in world.items():
+            mine = mine[mine[name] == value]
+        tables = [mine.assign(seed=CALIBRATION_SEED)]
+        for seed in STAGE2_SEEDS:
+            folder = _sweep_world(f"readings-stage2-{k}-{seed}", world, seed)
+            tables.append(score(runs_of(folder), reference).assign(seed=seed))
+        for measure, part in pd.concat(tables).groupby("measure_exploration"):
+            rows.append(
+                {
+                    "candidate": k,
+                    **world,
+                    "measure": measure,
+                    "findings_min": int(part["findings_held"].min()),
+                    "findings_mean": float(part["findings_held"].mean()),
+                    "beat_random_all": bool(part["beat_random"].astype(bool).all()),
+                    "tau_mean": float(part["tau_mean"].mean()),
+                    "per_seed": dict(zip(part["seed"], part["findings_held"], strict=True)),
+                }
+            )
+    table = pd.DataFrame(rows).sort_values(
+        ["findings_min", "findings_mean", "beat_random_all", "tau_mean"],
+        ascending=False,
+        kind="stable",
+    )
+    table.to_csv(RESULTS / "readings-stage2.csv", index=False)
+    best = table.iloc[0]
+    pick = {**{k: _plain(best[k]) for k in KNOBS}, "measure": best["measure"]}
+    (RESULTS / "readings-selection2.json").write_text(json.dumps(pick, indent=2))
+    print(table.head(10).to_string())
+    world = {k: v for k, v in pick.items() if k != "measure"}
+    for seed in STAGE2_CONFIRMATION:
+        _sweep_world(f"readings-confirm2-{seed}", world, seed)
+
+
 # --- the report -----------------------------------------------------------------------------
 
 
-def confirmation_rows(measure: str) -> list[dict[str, Any]]:
+def confirmation_rows(
+    measure: str, prefix: str = "readings-confirm", seeds: tuple[int, ...] = ()
+) -> list[dict[str, Any]]:
     reference = load_reference(None)
     rows = []
-    for seed in (CALIBRATION_SEED, *CONFIRMATION_SEEDS, *SEEN_SEEDS):
-        folder = RESULTS / f"readings-confirm-{seed}"
+    for seed in seeds or (CALIBRATION_SEED, *CONFIRMATION_SEEDS, *SEEN_SEEDS):
+        folder = RESULTS / f"{prefix}-{seed}"
         if not (folder / "sweep.sqlite").is_file():
             continue
-        table = score(runs_of(folder), reference)
+        runs = runs_of(folder)
+        table = score(runs, reference)
         row = table[table["measure_exploration"] == measure].iloc[0]
+        rmax = runs[runs["policy"] == "rmax"]
+        first, last = rmax[rmax["run"] <= 10], rmax[rmax["run"] > rmax["run"].max() - 10]
         held = [c[5:] for c in row.index if c.startswith("held_") and bool(row[c])]
         missed = [c[5:] for c in row.index if c.startswith("held_") and not bool(row[c])]
         rows.append(
@@ -204,13 +286,17 @@ def confirmation_rows(measure: str) -> list[dict[str, Any]]:
                 "seed": seed,
                 "role": "calibration"
                 if seed == CALIBRATION_SEED
-                else ("confirmation" if seed in CONFIRMATION_SEEDS else "seen by study 1"),
+                else ("seen by study 1" if seed in SEEN_SEEDS else "confirmation"),
                 "findings_held": int(row["findings_held"]),
                 "beat_random": f"{int(row['beat_random_pucks'])}/{int(row['beat_random_of'])}",
                 "tau_pucks": round(float(row["tau_pucks_home"]), 2),
                 "tau_collisions": round(float(row["tau_collisions"]), 2),
                 "tau_exploration": round(float(row["tau_exploration"]), 2),
                 "log_ratio_median": round(float(row["log_ratio_median"]), 2),
+                "rmax_collisions_first10_last10": (
+                    f"{first['collisions'].mean():.1f} -> {last['collisions'].mean():.1f}"
+                ),
+                "fifo_n_late": round(float(row["gauge_fifo-list_late_mean"]), 2),
                 "not_held": ", ".join(missed) or "-",
                 "held": ", ".join(held),
             }
@@ -220,10 +306,10 @@ def confirmation_rows(measure: str) -> list[dict[str, Any]]:
 
 def ceiling(runs: pd.DataFrame) -> pd.DataFrame:
     """Per world and policy variant: mean collisions per run relative to random search's."""
-    variant = runs["policy"].copy()
+    variant = runs["policy"].astype(str)
     for name, (policies, _) in POLICY_READINGS.items():
         touched = runs["policy"].isin(policies)
-        variant[touched] = variant[touched] + " " + name + "=" + runs.loc[touched, name]
+        variant[touched] = variant[touched] + f" {name}=" + runs.loc[touched, name].astype(str)
     means = (
         runs.assign(variant=variant)
         .groupby([*WORLD, "policy", "variant"], sort=False)["collisions"]
@@ -232,7 +318,10 @@ def ceiling(runs: pd.DataFrame) -> pd.DataFrame:
     )
     random = means[means["policy"] == "random"].set_index(list(WORLD))["collisions"]
     means = means.join(random.rename("random_collisions"), on=list(WORLD))
-    return means.assign(ratio=means["collisions"] / means["random_collisions"])
+    # where random search never collides (every robot choosing only free moves, R6 ``free``)
+    # no ratio is defined: those worlds are left out of the ratios, and counted
+    ratio = means["collisions"] / means["random_collisions"].where(means["random_collisions"] > 0)
+    return means.assign(ratio=ratio)
 
 
 def ceiling_figure(ratios: pd.DataFrame, table: pd.DataFrame, path: Path) -> None:
@@ -241,16 +330,19 @@ def ceiling_figure(ratios: pd.DataFrame, table: pd.DataFrame, path: Path) -> Non
     fig = Figure(figsize=(11, 4.4), layout="constrained")
     left, right = fig.subplots(1, 2, width_ratios=(1.3, 1))
     learners = list(LEARNERS)
-    data = [np.log2(ratios[ratios["policy"] == p]["ratio"].to_numpy()) for p in learners]
-    left.boxplot(data, vert=False, whis=(0, 100))
+    data = [np.log2(ratios[ratios["policy"] == p]["ratio"].dropna().to_numpy()) for p in learners]
+    data = [d[np.isfinite(d)] for d in data]  # a learner that never collides: log2(0)
+    left.boxplot(data, orientation="horizontal", whis=(0, 100))
     left.set_yticks(range(1, len(learners) + 1), learners)
     left.axvline(0.0, color="k", lw=0.8)
     left.set_xlabel("log2(collisions / random search's), every world and reading")
-    left.set_title("no learner collides more than random search right of the line", fontsize=9)
+    left.set_title("right of the line: more collisions than random search", fontsize=9)
     moves = sorted(table["move_steps"].unique())
-    for (pm, form), part in table.groupby(["pm_negative", "temperature_form"]):
+    groups = list(table.groupby(["pm_negative", "temperature_form"]))
+    for k, ((pm, form), part) in enumerate(groups):
         best = part.groupby("move_steps")["findings_held"].max().reindex(moves)
-        right.plot(moves, best.to_numpy(), marker="o", label=f"pm {pm}, T {form}")
+        shift = 0.05 * (k - (len(groups) - 1) / 2)  # coinciding lines stay visible
+        right.plot(moves, best.to_numpy() + shift, marker="o", label=f"pm {pm}, T {form}")
     right.set_xlabel("move_steps (time-steps per cell move)")
     right.set_ylabel("findings held (of 6), best world")
     right.set_ylim(0, 6.2)
@@ -259,14 +351,35 @@ def ceiling_figure(ratios: pd.DataFrame, table: pd.DataFrame, path: Path) -> Non
     fig.savefig(path, dpi=110)
 
 
-def together(table: pd.DataFrame) -> dict[str, int]:
+def together(table: pd.DataFrame) -> dict[str, Any]:
+    """Do "Boltzmann fewest pucks" and "R-Max most collisions" ever hold in one row, and
+    where Boltzmann is last in pucks, who out-collides R-Max?"""
     b = table["held_boltzmann_fewest_pucks_home"].astype(bool)
     r = table["held_rmax_most_collisions"].astype(bool)
+    learners = [p for p in LEARNERS if p != "rmax"]
+    rows = table[b]
+    others = rows[[f"ours_collisions_{p}" for p in learners]]
+    above = others.max(axis=1) > rows["ours_collisions_rmax"]
+    silent = rows[["ours_collisions_rmax", *others.columns]].max(axis=1) == 0
+    first = others[above].idxmax(axis=1).str.replace("ours_collisions_", "")
+    cold = table[r]
     return {
         "rows": len(table),
         "boltzmann_fewest_pucks": int(b.sum()),
         "rmax_most_collisions": int(r.sum()),
         "both": int((b & r).sum()),
+        "boltzmann_fewest_rows_a_learner_out_collides_rmax": int(above.sum()),
+        "boltzmann_fewest_rows_without_any_collision": int(silent.sum()),
+        "boltzmann_fewest_rows_top_collider": first.value_counts().to_dict(),
+        "rmax_most_rows_temperature_form": cold["temperature_form"].value_counts().to_dict(),
+        "rmax_most_rows_boltzmann_over_rmax_collisions_median": float(
+            (cold["ours_collisions_boltzmann"] / cold["ours_collisions_rmax"]).median()
+        ),
+        "rmax_most_rows_boltzmann_pucks_rank_median": float(
+            cold[[f"ours_pucks_home_{p}" for p in LEARNERS]]
+            .rank(axis=1)["ours_pucks_home_boltzmann"]
+            .median()
+        ),
     }
 
 
@@ -316,16 +429,31 @@ def report(args: argparse.Namespace) -> None:
         }
         for c in held
     }
+    defined = ratios.dropna(subset=["ratio"])
     learner_ratio = {
         p: {
             "median": round(float(r.median()), 3),
             "max": round(float(r.max()), 3),
             "share_above_random": round(float((r > 1).mean()), 4),
+            "variants_worlds": len(r),
         }
-        for p, r in ((p, ratios[ratios["policy"] == p]["ratio"]) for p in LEARNERS)
+        for p, r in ((p, defined[defined["policy"] == p]["ratio"]) for p in LEARNERS)
+    }
+    learner_ratio["worlds_without_random_collisions"] = int(
+        (ratios[ratios["policy"] == "random"]["random_collisions"] == 0).sum()
+    )
+    above = defined[(defined["ratio"] > 1) & (defined["policy"] != "random")]
+    learner_ratio["above_random_by"] = {
+        k: above[k].astype(str).value_counts().to_dict()
+        for k in ("variant", "available_actions", "move_steps", "repulsion_scope")
     }
     measure = selection["measure"]
     confirm_rows = confirmation_rows(measure)
+    stage2_rows, stage2_top, pick = [], [], {}
+    if (RESULTS / "readings-selection2.json").is_file():
+        pick = json.loads((RESULTS / "readings-selection2.json").read_text())
+        stage2_rows = confirmation_rows(pick["measure"], "readings-confirm2", STAGE2_CONFIRMATION)
+        stage2_top = pd.read_csv(RESULTS / "readings-stage2.csv").head(12).to_dict("records")
     top = table.head(20)[
         [
             *KNOBS,
@@ -355,17 +483,22 @@ def report(args: argparse.Namespace) -> None:
         "rmax_first_last": rmax_first_last(runs),
         "fifo_settling": fifo_settling(table),
         "confirmation": confirm_rows,
+        "stage2_selection": pick,
+        "stage2_candidates": stage2_top,
+        "stage2_confirmation": stage2_rows,
         "top20": top.to_dict("records"),
     }
     out = DOCS / "readings-summary.json"
     out.write_text(json.dumps(summary, indent=2, default=_plain))
     print(f"wrote {out} and {figure}")
     print(markdown(pd.DataFrame(confirm_rows)))
-    seed_folder = RESULTS / f"readings-confirm-{CONFIRMATION_SEEDS[0]}"
-    if (seed_folder / "sweep.sqlite").is_file():
-        print(
-            f"\nTable I, seed {CONFIRMATION_SEEDS[0]}:\n" + table_beside_paper(seed_folder, measure)
-        )
+    if stage2_rows:
+        print("\nstage two:\n" + markdown(pd.DataFrame(stage2_rows)))
+    for prefix, chosen in (("readings-confirm", selection), ("readings-confirm2", pick)):
+        folder = RESULTS / f"{prefix}-{CONFIRMATION_SEEDS[0]}"
+        if chosen and (folder / "sweep.sqlite").is_file():
+            table_i = table_beside_paper(folder, chosen["measure"])
+            print(f"\nTable I, {prefix}, seed {CONFIRMATION_SEEDS[0]}:\n{table_i}")
     print(
         json.dumps(
             {
@@ -392,6 +525,7 @@ def main() -> int:
         ("run", run),
         ("score", score_all),
         ("confirm", confirm),
+        ("stage2", stage2),
         ("report", report),
     ):
         sub.add_parser(name).set_defaults(func=func)
