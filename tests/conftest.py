@@ -151,3 +151,26 @@ def budget(examples: int) -> settings:
     """
     scale = settings.default.max_examples / settings.get_profile("ci").max_examples
     return settings(max_examples=max(1, round(examples * scale)))
+
+
+# --- compiling before the workers start (make test) -----------------------------------------
+
+
+def pytest_addoption(parser: pytest.Parser) -> None:
+    parser.addoption(
+        "--warm-kernels",
+        action="store_true",
+        help="compile the nine policies' kernel and Mesa code that numba has not cached yet, "
+        "one process per core, before pytest-xdist's workers start (make test), so that no two "
+        "workers compile the same policy",
+    )
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    if not config.getoption("--warm-kernels") or hasattr(config, "workerinput"):
+        return  # asked for, and only in the process that starts the workers
+    from swarm_forage.agents.policies import PAPER_POLICIES
+    from swarm_forage.experiments.protocol import default_workers, warm_up
+
+    for engine in ("kernel", "mesa"):
+        warm_up(PAPER_POLICIES, engine, say=True, workers=default_workers(), here=False)
