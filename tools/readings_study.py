@@ -176,17 +176,21 @@ def spec_text(name: str, world: dict[str, Any], seed: int) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _sweep_world(name: str, world: dict[str, Any], seed: int) -> Path:
+    spec = RESULTS / "specs" / f"{name}.toml"
+    spec.parent.mkdir(parents=True, exist_ok=True)
+    spec.write_text(spec_text(name, world, seed))
+    code = sweep(spec, out=RESULTS / name, workers=_workers())
+    if code:
+        raise SystemExit(f"sweep {name} ended with code {code}")
+    return RESULTS / name
+
+
 def confirm(args: argparse.Namespace) -> None:
     world = json.loads((RESULTS / "readings-selection.json").read_text())
     world.pop("measure")
     for seed in (CALIBRATION_SEED, *CONFIRMATION_SEEDS, *SEEN_SEEDS):
-        name = f"readings-confirm-{seed}"
-        spec = RESULTS / "specs" / f"{name}.toml"
-        spec.parent.mkdir(parents=True, exist_ok=True)
-        spec.write_text(spec_text(name, world, seed))
-        code = sweep(spec, out=RESULTS / name, workers=_workers())
-        if code:
-            raise SystemExit(f"sweep {name} ended with code {code}")
+        _sweep_world(f"readings-confirm-{seed}", world, seed)
 
 
 # --- stage two: the best of seed 2013, chosen again on two more calibration seeds -----------
@@ -201,16 +205,6 @@ def confirm(args: argparse.Namespace) -> None:
 STAGE2_CANDIDATES = 12
 STAGE2_SEEDS = (2019, 2020)
 STAGE2_CONFIRMATION = (2016, 2017, 2018, 2021, 2022)
-
-
-def _sweep_world(name: str, world: dict[str, Any], seed: int) -> Path:
-    spec = RESULTS / "specs" / f"{name}.toml"
-    spec.parent.mkdir(parents=True, exist_ok=True)
-    spec.write_text(spec_text(name, world, seed))
-    code = sweep(spec, out=RESULTS / name, workers=_workers())
-    if code:
-        raise SystemExit(f"sweep {name} ended with code {code}")
-    return RESULTS / name
 
 
 def candidates() -> list[dict[str, Any]]:
