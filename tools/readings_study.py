@@ -2,7 +2,8 @@
 
     python tools/readings_study.py run       # the sweeps on the calibration seed (resumable)
     python tools/readings_study.py score     # every world under every policy reading, scored
-    python tools/readings_study.py confirm   # the selected world on the confirmation seeds
+    python tools/readings_study.py confirm   # stage one's pick on the confirmation seeds
+    python tools/readings_study.py stage2    # stage two: re-picked on two more seeds, confirmed
     python tools/readings_study.py report    # docs/readings-summary.json and the figure
 
 The grid (``data/sweeps/readings-*.toml``, root seed 2013, 100 mm cells): move duration 16, 24,
