@@ -58,7 +58,7 @@ test: $(STAMP) browser-deps
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	$(BIN)/python tools/lint_imports.py
-	$(BIN)/python -m pytest -n $(TEST_WORKERS) --warm-kernels --durations=15
+	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadgroup --warm-kernels --durations=15
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

@@ -24,6 +24,10 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 DEV_SITE = Path(sysconfig.get_paths()["purelib"])
 SETUPTOOLS = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
+# Building the wheel and the editable install both write into the checkout (build/,
+# src/*.egg-info): under pytest-xdist these tests share one worker (make test: --dist
+# loadgroup), or two builds at once could trip over each other's files.
+pytestmark = pytest.mark.xdist_group("package-builds")
 
 
 def run(cmd: list[str], **kwargs) -> subprocess.CompletedProcess:
