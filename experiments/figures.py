@@ -1,7 +1,8 @@
 """Static pictures of results: Table I beside the paper's, learning curves, a set's trajectory.
 
 Drawn on matplotlib ``Figure`` objects (no pyplot state), so that any thread or process may
-draw them; labels come from the metric declarations (``model.metrics``).
+draw them; labels come from the metric declarations (``model.metrics``). Every line drawn is at
+least one pixel wide at the resolution the figure is saved at (a thinner one fades out).
 """
 
 from __future__ import annotations

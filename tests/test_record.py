@@ -170,6 +170,40 @@ def test_run_writes_the_trajectory_and_the_event_log(tmp_path: Path) -> None:
     assert (tmp_path / "quiet" / "trajectory.png").exists()
 
 
+def test_every_line_of_the_trajectory_figure_is_at_least_a_pixel_wide(tmp_path, monkeypatch):
+    """figures' rule: a line thinner than a pixel at the saved resolution fades out (the home's
+    outline, the rings of the puck cells, the panels' frames)."""
+    from matplotlib.collections import Collection
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    from swarm_forage.experiments import figures
+
+    saved = []
+
+    class Kept(figures.Figure):
+        def savefig(self, fname, *, dpi, **kwargs):
+            saved.append((self, dpi))
+            return super().savefig(fname, dpi=dpi, **kwargs)
+
+    monkeypatch.setattr(figures, "Figure", Kept)
+    seen = observe_set(ForagingScenario(policy="greedy", runs=2, steps_per_run=400), 5)
+    figures.trajectory_figure(seen, "greedy", tmp_path / "trajectory.png")
+    [(fig, dpi)] = saved
+    widths = []  # (what, points) of every line that is drawn
+    for artist in fig.findobj(lambda a: a.get_visible()):
+        if isinstance(artist, Line2D) and artist.get_linestyle() not in ("None", " ", ""):
+            widths.append((artist, artist.get_linewidth()))
+        elif isinstance(artist, Collection) and len(artist.get_edgecolor()) and artist.get_paths():
+            widths += [(artist, w) for w in artist.get_linewidths() if w > 0]
+        elif isinstance(artist, Patch) and artist.get_edgecolor()[3] > 0:
+            widths += [(artist, artist.get_linewidth())] if artist.get_linewidth() > 0 else []
+    kinds = {type(a).__name__ for a, _ in widths}
+    assert {"QuadContourSet", "PathCollection", "Spine"} <= kinds  # home, puck rings, frames
+    thin = [(type(a).__name__, w) for a, w in widths if w * dpi / 72 < 1]
+    assert not thin, f"lines under a pixel wide at {dpi} dpi: {thin}"
+
+
 def test_observed_visits_add_up_to_the_runs() -> None:
     scenario = ForagingScenario(policy="epsilon-greedy", runs=4, steps_per_run=800, robots=4)
     chunks: list[pd.DataFrame] = []

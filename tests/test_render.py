@@ -188,3 +188,29 @@ def bench_sim():
     from tests.conftest import Bench
 
     return Bench(6, 6, robots=3, policy="fifo-list")
+
+
+@pytest.mark.parametrize("cell", [8, 10, 16, 32])
+def test_a_puck_on_the_floor_covers_about_a_quarter_of_its_cell(cell):
+    """Renderer.frame's rule: a puck is a disc centred in its cell of about a quarter of its
+    area, larger than a carried puck's dot and smaller than a robot's body, at any cell size."""
+    obstacle, home = small_world()
+    r = Renderer(obstacle, home, cell=cell)
+    puck = np.zeros((6, 4), bool)
+    puck[3, 2] = True
+    pos = np.array([[4, 1], [2, 3]])
+    frame = r.frame(puck, pos, np.array([1, 0]), np.array([rules.HOMING, rules.SEARCHING]))
+
+    def tile(x, z):
+        row, col = r.pixel(x, z, 0, 1)  # the cell's north-west pixel
+        return frame[row : row + cell, col : col + cell]
+
+    def share(x, z, colour):
+        return (tile(x, z) == colour).all(axis=-1).mean()
+
+    floor = share(3, 2, PUCK)
+    assert 0.2 <= floor <= 0.3
+    assert tuple(frame[r.pixel(3, 2)]) == PUCK  # centred
+    assert share(4, 1, PUCK) < floor  # a carried puck's dot
+    body = share(2, 3, MODE_COLOURS[rules.SEARCHING]) + share(2, 3, OUTLINE)
+    assert floor < body

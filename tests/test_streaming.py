@@ -26,6 +26,7 @@ from swarm_forage.experiments.sweepspec import load_spec
 from swarm_forage.experiments.tables import run_columns
 from swarm_forage.model import kernel
 from swarm_forage.model.jit import SOURCE_DIGEST
+from swarm_forage.model.scenario import ForagingScenario
 from tests.test_sweeps import live_group_members, stored_tasks
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -155,6 +156,20 @@ def test_a_billion_runs_are_refused_in_one_line_before_any_work(tmp_path, capsys
     args = ["reproduce", "--runs", "1000000000", "--out", str(tmp_path / "rep")]
     one_line_error(capsys, args, "would take about")
     assert not (tmp_path / "rep" / "sweep.sqlite").exists()
+
+
+@pytest.mark.parametrize(
+    ("policy", "steps"), [("greedy", 800), ("epsilon-greedy", 1500), ("adaptive-pursuit", 600)]
+)
+def test_the_size_estimate_is_at_least_what_a_real_set_takes(policy, steps):
+    """row_sizes is what refuses a request that cannot fit: its estimate of a set's runs.csv
+    lines and of its table in memory is at least the bytes a real set of the same task takes."""
+    scenario = ForagingScenario(policy=policy, runs=5, steps_per_run=steps)
+    task = SetTask(scenario.params(), 1, 7, "kernel")
+    line, held = protocol.row_sizes(task, scenario)
+    rows = run_task(task)
+    assert line * len(rows) >= len(rows.to_csv(index=False, header=False).encode())
+    assert held * len(rows) >= rows.memory_usage(index=False, deep=False).sum()
 
 
 def test_sets_too_large_to_hold_on_several_workers_are_refused(tmp_path, capsys, monkeypatch):

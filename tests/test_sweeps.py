@@ -259,6 +259,37 @@ def test_a_dask_local_cluster_gives_the_same_export_as_local_processes(tmp_path,
     assert address in session
 
 
+def test_a_sweep_given_a_scheduler_runs_its_tasks_on_the_clusters_workers(tmp_path, monkeypatch):
+    """--scheduler sends every task to the cluster (run_dask), none to the sweep's own
+    process: also a sweep of one task, and on a machine of one core. The workers here are
+    threads of this process, so their counts can be read."""
+    distributed = pytest.importorskip(
+        "distributed", reason="needs dask.distributed: pip install -e '.[cluster]'"
+    )
+    one = TINY.replace("seeds = [3, 4]", "seeds = [3]").replace(', "fifo-list"]', "]")
+    with distributed.LocalCluster(
+        n_workers=2,
+        threads_per_worker=1,
+        processes=False,
+        protocol="tcp",
+        host="127.0.0.1",
+        dashboard_address=None,
+    ) as cluster:
+
+        def executed() -> int:
+            return sum(w.state.executed_count for w in cluster.workers.values())
+
+        for name, text, cores in (("one-task", one, 2), ("four-tasks", TINY, 1)):
+            monkeypatch.setattr(sweeps, "default_workers", lambda cores=cores: cores)
+            before, out = executed(), tmp_path / name
+            spec = write(tmp_path, text, f"{name}.toml")
+            args = ["sweep", str(spec), "--out", str(out), "--scheduler", cluster.scheduler_address]
+            assert main(args) == 0
+            tasks = stored_tasks(out / "sweep.sqlite")
+            assert tasks == len(load_spec(spec).plan("kernel")) > 0
+            assert executed() - before == tasks  # each task once, on a worker of the cluster
+
+
 def test_a_dask_worker_sigkilled_mid_sweep_leaves_a_complete_store_and_the_local_export(
     tmp_path, reference
 ):

@@ -206,6 +206,9 @@ class Renderer:
     ) -> np.ndarray:
         """The arena now: floor, overlay, pucks, robots by mode (an orange dot: carrying).
 
+        A puck on the floor is an orange disc centred in its cell, covering about a quarter of
+        the cell: larger than a carried puck's dot, smaller than a robot's body.
+
         ``highlight`` draws that robot's rim white (the robot an overlay is about).
         """
         if overlay is None:
