@@ -1047,3 +1047,51 @@ def test_what_a_value_must_be_is_said_in_words():
     assert rate.allowed() == "a finite number in (0, 1]"
     assert declared(int, low=1).allowed() == "a whole number at least 1"
     assert declared(float, high=2.5, high_open=True).allowed() == "a finite number less than 2.5"
+
+
+def _rules_of(module):
+    """(name, the rule as written) of each rule a rulebook module defines, its classes' too."""
+    for name, obj in vars(module).items():
+        if isinstance(obj, type) and obj.__module__ == module.__name__:
+            for attribute, value in vars(obj).items():
+                value = getattr(value, "__func__", value)  # a staticmethod's function
+                if hasattr(value, "py_func"):
+                    yield f"{obj.__name__}.{attribute}", value.py_func
+        elif hasattr(obj, "py_func") and getattr(obj, "__module__", None) == module.__name__:
+            yield name, obj.py_func
+
+
+def _global_names(code) -> set[str]:
+    names = set(code.co_names)
+    for const in code.co_consts:
+        if isinstance(const, type(code)):  # a nested function's or comprehension's code
+            names |= _global_names(const)
+    return names
+
+
+def test_a_rule_calls_only_rules():
+    """Compiled code can call only compiled functions: every function a rule of the rulebook
+    or of a policy names is itself a rule (has ``py_func``). Run as plain Python
+    (NUMBA_DISABLE_JIT), a helper left without ``@rule`` would work, and numba alone would
+    refuse it."""
+    import importlib
+    import pkgutil
+    import types
+
+    import swarm_forage.agents.policies as policies
+    from swarm_forage.model import state
+
+    modules = [rules, metrics, state]
+    modules += [
+        importlib.import_module(f"{policies.__name__}.{m.name}")
+        for m in pkgutil.iter_modules(policies.__path__)
+    ]
+    seen, plain = 0, []
+    for module in modules:
+        for name, fn in _rules_of(module):
+            seen += 1
+            for called in sorted(_global_names(fn.__code__)):
+                target = fn.__globals__.get(called)
+                if isinstance(target, types.FunctionType) and not hasattr(target, "py_func"):
+                    plain.append(f"{module.__name__}.{name} calls {called}")
+    assert seen > 50 and not plain
