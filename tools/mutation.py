@@ -3,7 +3,8 @@
     python mutation.py test              cosmic-ray's test command: the tests of the one mutated
                                          module (the map in mutation.toml, [forage.tests])
     python mutation.py baseline          record the pristine sources; run each mapped test group
-                                         of the (sampled) session once, as it will run per mutant
+                                         of the (sampled) session once, as it will run per mutant,
+                                         unless it passed already on these sources and tests
     python mutation.py sample N SEED     keep a seeded random sample of N mutants, drawn from all
                                          the session's mutants (every package) alike
     python mutation.py report            kill rate per package, and each survivor's diff
@@ -14,6 +15,15 @@ compiled rulebook's groups run with NUMBA_DISABLE_JIT=1 (a mutant costs a test r
 recompile of every kernel); the other packages run compiled, from the numba cache the baseline
 filled (their mutants change no compiled source, and every unmutated file gets its pristine
 timestamp back before the tests run, so neither numba's nor Python's caches go stale).
+
+What a sample costs: the baseline runs each group the sample's mutants need once, and a group
+that passed on the same sources, tests and map in an earlier session of the same work folder
+(``baseline.json``) is not run again. The baseline records each test's duration
+(``durations.json``, updated by every run with the latest time of each test that passed); a
+mutant's run then takes first its group's test files that import the mutated module, then the
+others, each in the map's order, and within a file its tests fastest first, stopping at the
+first failure (``-x``): a killed mutant costs about its quickest failing test, a survivor its
+whole group. Each mutant's run is timed in ``mutants.log``.
 """
 
 from __future__ import annotations
@@ -21,11 +31,14 @@ from __future__ import annotations
 import fnmatch
 import hashlib
 import json
+import math
 import os
 import random
+import re
 import sqlite3
 import subprocess
 import sys
+import time
 import tomllib
 from pathlib import Path
 
@@ -34,7 +47,9 @@ CONFIG = HERE / "mutation.toml"
 PRISTINE = HERE / "pristine.json"
 SESSION = HERE / os.environ.get("MUTATION_SESSION", "session.sqlite")
 BROKEN = "error: expected one mutated module"
-PYTEST = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider"]
+PASSED = HERE / "baseline.json"
+DURATIONS = HERE / "durations.json"
+PYTEST = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", "-p", "mutation"]
 
 
 def groups() -> list[dict]:
@@ -70,6 +85,60 @@ def _env(group: dict) -> dict[str, str]:
     return env
 
 
+# --- a pytest plugin (-p mutation): each file's tests fastest first; the baseline times them --
+
+
+def pytest_collection_modifyitems(config, items) -> None:
+    """Within each test file, fastest first by the baseline's durations (files keep their order:
+    module-scoped fixtures are then set up once, as in a plain run)."""
+    if not DURATIONS.exists():
+        return
+    took = json.loads(DURATIONS.read_text())
+    files = list(dict.fromkeys(item.nodeid.split("::")[0] for item in items))
+    rank = {f: k for k, f in enumerate(files)}
+    items.sort(key=lambda item: (rank[item.nodeid.split("::")[0]], took.get(item.nodeid, math.inf)))
+
+
+_took: dict[str, float] = {}
+
+
+def pytest_runtest_logreport(report) -> None:
+    """Time each test that passes (setup, call and teardown): a failed one says nothing of what
+    it costs unmutated."""
+    took = _took.setdefault(report.nodeid, 0.0)
+    _took[report.nodeid] = took + report.duration if report.passed else math.nan
+
+
+def pytest_sessionfinish(session, exitstatus) -> None:
+    """Keep the latest durations: the baseline's first ones may include compiling."""
+    took = json.loads(DURATIONS.read_text()) if DURATIONS.exists() else {}
+    took.update({k: v for k, v in _took.items() if not math.isnan(v)})
+    DURATIONS.write_text(json.dumps(took, indent=0, sort_keys=True))
+
+
+def _fingerprint(group: dict) -> str:
+    """What a baseline of ``group`` depends on: its map entry, the sources and the tests."""
+    h = hashlib.sha1(json.dumps(group, sort_keys=True).encode())
+    for path in [*_sources(), *sorted((HERE / "tests").rglob("*.py"))]:
+        h.update(str(path.relative_to(HERE)).encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()
+
+
+def likeliest_first(module: str, group: dict) -> list[str]:
+    """The group's test arguments, its test files that import ``module`` first (each in the
+    map's order): with ``-x``, a mutant is likelier to stop at its first, quick, failure."""
+    dotted = module.removesuffix(".py").replace("/", ".")
+    parent, _, leaf = dotted.rpartition(".")
+    imports = re.compile(
+        rf"{re.escape(dotted)}\b|from {re.escape(parent)} import (\([^)]*|[^\n]*)\b{leaf}\b"
+    )
+    files = [t for t in group["tests"] if t.endswith(".py")]
+    options = [t for t in group["tests"] if not t.endswith(".py")]
+    near = [f for f in files if imports.search((HERE / f).read_text(encoding="utf-8"))]
+    return [*near, *(f for f in files if f not in near), *options]
+
+
 def test() -> int:
     """Run the mapped tests of the one module that differs from its pristine copy."""
     pristine = json.loads(PRISTINE.read_text())
@@ -84,7 +153,12 @@ def test() -> int:
     if len(mutated) != 1:
         sys.exit(f"{BROKEN}, found {mutated}")
     group = group_of(mutated[0])
-    return subprocess.call([*PYTEST, *group["tests"]], env=_env(group))
+    start = time.monotonic()
+    code = subprocess.call([*PYTEST, *likeliest_first(mutated[0], group)], env=_env(group))
+    with open(HERE / "mutants.log", "a") as log:
+        took = time.monotonic() - start
+        print(f"{mutated[0]}\t{group['name']}\t{took:.1f}\t{code}", file=log)
+    return code
 
 
 def baseline() -> int:
@@ -94,13 +168,23 @@ def baseline() -> int:
     with sqlite3.connect(SESSION) as db:
         modules = {m for (m,) in db.execute("SELECT DISTINCT module_path FROM mutation_specs")}
     needed = {group_of(m)["name"] for m in modules}
+    passed = json.loads(PASSED.read_text()) if PASSED.exists() else {}
     for group in groups():
-        if group["name"] in needed:
-            print(f"baseline: {group['name']}: {' '.join(group['tests'])}", flush=True)
-            tests = [*PYTEST, "--durations=5", *group["tests"]]
-            if subprocess.call(tests, env=_env(group)):
-                print(f"error: the unmutated tests of {group['name']} fail", file=sys.stderr)
-                return 2
+        if group["name"] not in needed:
+            continue
+        name, fingerprint = group["name"], _fingerprint(group)
+        if passed.get(name) == fingerprint:
+            print(f"baseline: {name}: passed already on these sources and tests", flush=True)
+            continue
+        print(f"baseline: {name}: {' '.join(group['tests'])}", flush=True)
+        start = time.monotonic()
+        tests = [*PYTEST, "--durations=5", *group["tests"]]
+        if subprocess.call(tests, env=_env(group)):
+            print(f"error: the unmutated tests of {name} fail", file=sys.stderr)
+            return 2
+        print(f"baseline: {name}: {time.monotonic() - start:.0f} s", flush=True)
+        passed[name] = fingerprint
+        PASSED.write_text(json.dumps(passed, indent=1, sort_keys=True))
     return 0
 
 
