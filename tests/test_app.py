@@ -351,6 +351,18 @@ def test_charts_show_the_latest_values() -> None:
     assert len(xs) <= 100 and xs[0] == 0 and xs[-1] == 500
 
 
+def test_a_chart_dots_each_panels_latest_value_and_every_run_while_few() -> None:
+    """The step-by-step chart dots only each panel's latest value (its line has hundreds of
+    points); the learning chart dots every finished run while there are at most 60."""
+    steps = np.arange(0, 501, dtype=float)
+    series = {"pucks_home": steps // 50, "collisions": steps // 100, "explored_states": steps}
+    assert charts.run_chart(steps, series, run=1).count("<circle") == len(charts.within_run())
+    panels = len(charts.across_runs())
+    for done, dots in ((2, 2 * panels), (60, 60 * panels), (61, panels)):
+        table = {name: list(range(1, done + 1)) for name in ("run", *charts.across_runs())}
+        assert charts.learning_chart(table, runs=100).count("<circle") == dots
+
+
 def test_timings_summarise_recent_frames() -> None:
     t = Timings()
     assert t.summary() == ""

@@ -214,3 +214,15 @@ def test_a_puck_on_the_floor_covers_about_a_quarter_of_its_cell(cell):
     assert share(4, 1, PUCK) < floor  # a carried puck's dot
     body = share(2, 3, MODE_COLOURS[rules.SEARCHING]) + share(2, 3, OUTLINE)
     assert floor < body
+
+
+def test_a_cards_first_line_is_darker_than_the_others():
+    """picture.card: the first line (what the card is about) in ink, the others faint."""
+    lines = ["robot 3, searching", "Q north 1.5", "Q south 0.2"]
+    image = picture.card(lines, 240, legend=False)
+    height = lettering.line_height(12) + 2
+    for k in range(len(lines)):
+        band = {tuple(c) for c in image[3 + k * height : 3 + (k + 1) * height].reshape(-1, 3)}
+        assert (picture.INK in band, picture.FAINT in band) == (
+            (True, False) if k == 0 else (False, True)
+        )
