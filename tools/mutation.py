@@ -23,11 +23,14 @@ that passed on the same sources, tests and map in an earlier session of the same
 mutant's run then takes first its group's test files that import the mutated module, then the
 others, each in the map's order, and within a file its tests fastest first, stopping at the
 first failure (``-x``): a killed mutant costs about its quickest failing test, a survivor its
-whole group. Each mutant's run is timed in ``mutants.log``.
+whole group. Each mutant's run is timed in ``mutants.log``. A mutant that changes only
+annotations of a module that defers them (``from __future__ import annotations``: nothing here
+evaluates them) is equivalent by construction, and reported as such without a test run.
 """
 
 from __future__ import annotations
 
+import ast
 import fnmatch
 import hashlib
 import json
@@ -47,6 +50,7 @@ CONFIG = HERE / "mutation.toml"
 PRISTINE = HERE / "pristine.json"
 SESSION = HERE / os.environ.get("MUTATION_SESSION", "session.sqlite")
 BROKEN = "error: expected one mutated module"
+ANNOTATION = "equivalent: the mutant changes only annotations, which this module never evaluates"
 PASSED = HERE / "baseline.json"
 DURATIONS = HERE / "durations.json"
 PYTEST = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", "-p", "mutation"]
@@ -139,6 +143,36 @@ def likeliest_first(module: str, group: dict) -> list[str]:
     return [*near, *(f for f in files if f not in near), *options]
 
 
+def _without_annotations(source: str) -> str:
+    """The module's syntax tree with every annotation left out (argument, return, variable)."""
+    tree = ast.parse(source)
+    for node in ast.walk(tree):
+        if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+            node.returns = None
+        elif isinstance(node, ast.arg):
+            node.annotation = None
+        elif isinstance(node, ast.AnnAssign):
+            node.annotation = ast.Constant(None)
+    return ast.dump(tree)
+
+
+def only_annotations(name: str) -> bool:
+    """Does the mutant of ``name`` change nothing but annotations, in a module whose annotations
+    are never evaluated (``from __future__ import annotations``: they stay strings)? Such a
+    mutant is equivalent by construction: it needs no test run."""
+    pristine = HERE / "pristine" / name
+    if not pristine.exists():
+        return False
+    before, after = pristine.read_text(encoding="utf-8"), (HERE / name).read_text(encoding="utf-8")
+    deferred = any(
+        isinstance(node, ast.ImportFrom)
+        and node.module == "__future__"
+        and any(alias.name == "annotations" for alias in node.names)
+        for node in ast.parse(before).body
+    )
+    return deferred and _without_annotations(before) == _without_annotations(after)
+
+
 def test() -> int:
     """Run the mapped tests of the one module that differs from its pristine copy."""
     pristine = json.loads(PRISTINE.read_text())
@@ -152,6 +186,9 @@ def test() -> int:
             mutated.append(name)
     if len(mutated) != 1:
         sys.exit(f"{BROKEN}, found {mutated}")
+    if only_annotations(mutated[0]):
+        print(ANNOTATION)
+        return 0
     group = group_of(mutated[0])
     start = time.monotonic()
     code = subprocess.call([*PYTEST, *likeliest_first(mutated[0], group)], env=_env(group))
@@ -165,6 +202,10 @@ def baseline() -> int:
     """Record the pristine sources, then run every test group the session's mutants need."""
     stamps = {str(p.relative_to(HERE)): [_digest(p), p.stat().st_mtime_ns] for p in _sources()}
     PRISTINE.write_text(json.dumps(stamps))
+    for path in _sources():  # a copy to tell a mutant that changes only annotations
+        copy = HERE / "pristine" / path.relative_to(HERE)
+        copy.parent.mkdir(parents=True, exist_ok=True)
+        copy.write_bytes(path.read_bytes())
     with sqlite3.connect(SESSION) as db:
         modules = {m for (m,) in db.execute("SELECT DISTINCT module_path FROM mutation_specs")}
     needed = {group_of(m)["name"] for m in modules}
@@ -220,26 +261,32 @@ def report() -> int:
     counts: dict[str, list[int]] = {}
     survivors = []
     for module, operator, occurrence, row, outcome, diff, output in rows:
-        c = counts.setdefault(package_of(module), [0, 0, 0, 0])  # mutants, killed, survived, other
+        # mutants, killed, survived, equivalent (annotations only), other
+        c = counts.setdefault(package_of(module), [0, 0, 0, 0, 0])
         c[0] += 1
         if output and BROKEN in output:
-            c[3] += 1  # the copy, not the mutant, was wrong: counted as neither
+            c[4] += 1  # the copy, not the mutant, was wrong: counted as neither
+        elif outcome == "SURVIVED" and output and ANNOTATION in output:
+            c[3] += 1
         elif outcome == "KILLED":
             c[1] += 1
         elif outcome == "SURVIVED":
             c[2] += 1
             survivors.append((module, row, operator, occurrence, diff))
         else:
-            c[3] += 1  # pending, incompetent or no mutation possible
-    print(f"{'package':<14}{'mutants':>8}{'killed':>8}{'survived':>9}{'other':>7}{'killed %':>10}")
-    total = [0, 0, 0, 0]
-    for package in sorted(counts):
-        c = counts[package]
-        total = [a + b for a, b in zip(total, c, strict=True)]
+            c[4] += 1  # pending, incompetent or no mutation possible
+    print(
+        f"{'package':<14}{'mutants':>8}{'killed':>8}{'survived':>9}{'annot.':>7}{'other':>7}"
+        f"{'killed %':>10}"
+    )
+    total = [0, 0, 0, 0, 0]
+    for package in [*sorted(counts), "all"]:
+        c = total if package == "all" else counts[package]
+        if package != "all":
+            total = [a + b for a, b in zip(total, c, strict=True)]
         rate = 100 * c[1] / max(1, c[1] + c[2])
-        print(f"{package:<14}{c[0]:>8}{c[1]:>8}{c[2]:>9}{c[3]:>7}{rate:>9.0f}%")
-    rate = 100 * total[1] / max(1, total[1] + total[2])
-    print(f"{'all':<14}{total[0]:>8}{total[1]:>8}{total[2]:>9}{total[3]:>7}{rate:>9.0f}%")
+        print(f"{package:<14}{c[0]:>8}{c[1]:>8}{c[2]:>9}{c[3]:>7}{c[4]:>7}{rate:>9.0f}%")
+    print("killed %: of the killed and survived (annot.: changes only unevaluated annotations)")
     for module, row, operator, occurrence, diff in survivors:
         print(f"\nsurvived: {module}:{row} {operator} #{occurrence}\n{diff}")
     return 0
