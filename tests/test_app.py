@@ -363,6 +363,15 @@ def test_a_chart_dots_each_panels_latest_value_and_every_run_while_few() -> None
         assert charts.learning_chart(table, runs=100).count("<circle") == dots
 
 
+def test_a_fraction_axis_tops_at_the_lowest_tenth_with_5_percent_headroom() -> None:
+    """charts.top_of for fractions: the lowest tenth at least 1.05 times the highest value,
+    between 10% and 100%; so a line never runs along the top grid line."""
+    for high in np.linspace(0.0, 1.0, 201):
+        top = charts.top_of(np.array([0.0, high]), fraction=True)
+        tenths = [k / 10 for k in range(1, 11) if k / 10 >= 1.05 * high - 1e-12]
+        assert top == pytest.approx(tenths[0] if tenths else 1.0), high
+
+
 def test_timings_summarise_recent_frames() -> None:
     t = Timings()
     assert t.summary() == ""

@@ -226,3 +226,16 @@ def test_a_cards_first_line_is_darker_than_the_others():
         assert (picture.INK in band, picture.FAINT in band) == (
             (True, False) if k == 0 else (False, True)
         )
+
+
+def test_images_beside_each_other_are_top_aligned_and_a_gap_apart():
+    """picture.beside: each image in turn, its top at the top, ``gap`` pixels after the last."""
+    parts = [np.full((h, w, 3), k, np.uint8) for k, (h, w) in enumerate([(5, 4), (9, 3), (2, 6)])]
+    out = picture.beside(parts, gap=7)
+    assert out.shape == (9, 4 + 3 + 6 + 2 * 7, 3)
+    x = 0
+    for part in parts:
+        height, width = part.shape[:2]
+        assert (out[:height, x : x + width] == part).all()
+        assert (out[height:, x : x + width] == picture.PAPER).all()
+        x += width + 7

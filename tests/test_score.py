@@ -465,3 +465,25 @@ def test_the_one_sided_welch_p_value_is_scipys(ours, other, most):
         assert p == (0.0 if ahead else 1.0)
     else:
         assert p == pytest.approx(expected, rel=1e-9, abs=1e-12)
+
+
+@pytest.mark.parametrize("nan_test", [False, True])
+@pytest.mark.parametrize("most", [True, False])
+def test_without_spread_a_lead_is_being_strictly_ahead_in_every_set(most, nan_test, monkeypatch):
+    """one_sided_p: with no spread on either side, p is 0 when ours is strictly ahead of every
+    set of the other (above for most-is-better, below for least), else 1: from scipy's t-test,
+    and from the fallback where the t-test gives no p-value (NaN: this scipy does so only for
+    equal samples, a t-test without spread may do so for any)."""
+    from types import SimpleNamespace
+
+    from swarm_forage.experiments import score as scoring
+
+    if nan_test:
+        monkeypatch.setattr(
+            scoring.stats, "ttest_ind", lambda *a, **k: SimpleNamespace(pvalue=math.nan)
+        )
+    low, high, tied = np.array([3.0, 3.0]), np.array([5.0, 5.0]), np.array([3.0, 3.0])
+    better, worse = (high, low) if most else (low, high)
+    assert one_sided_p(better, worse, most) == 0.0
+    assert one_sided_p(worse, better, most) == 1.0
+    assert one_sided_p(low, tied, most) == 1.0  # level is not ahead

@@ -49,8 +49,9 @@ def across_runs() -> tuple[str, ...]:
 
 
 def top_of(values: np.ndarray, fraction: bool, integer: bool = False) -> float:
-    """A round top for the y axis, above every value (at most 100% for fractions; even for
-    counts, so that the middle grid line is a whole number too)."""
+    """A round top for the y axis, above every value (even for counts, so that the middle grid
+    line is a whole number too). For fractions: the lowest tenth that leaves 5% of headroom
+    above the highest value, from 10% to 100%."""
     high = float(np.nanmax(values)) if len(values) else 0.0
     if fraction:
         return float(min(1.0, max(0.1, np.ceil(high * 10.5) / 10)))
