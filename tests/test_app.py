@@ -372,6 +372,27 @@ def test_a_fraction_axis_tops_at_the_lowest_tenth_with_5_percent_headroom() -> N
         assert top == pytest.approx(tenths[0] if tenths else 1.0), high
 
 
+def test_the_learning_charts_panels_tile_it_two_a_row() -> None:
+    """charts.learning_chart: one panel per metric, two a row, each inside the chart and none
+    on top of another."""
+    import re
+
+    width, height = 420, 340
+    names = charts.across_runs()
+    table = {name: [1, 2, 3] for name in ("run", *names)}
+    svg = charts.learning_chart(table, runs=10, width=width, height=height)
+    places = [
+        tuple(map(int, p)) for p in re.findall(r'<g transform="translate\((\d+),(\d+)\)">', svg)
+    ]
+    rows = -(-len(names) // 2)
+    each_w, each_h = width // 2, (height - 22) // rows
+    assert len(places) == len(set(places)) == len(names)
+    assert sorted(places) == sorted(
+        (k % 2 * each_w, 22 + k // 2 * each_h) for k in range(len(names))
+    )
+    assert all(x + each_w <= width and y + each_h <= height for x, y in places)
+
+
 def test_timings_summarise_recent_frames() -> None:
     t = Timings()
     assert t.summary() == ""

@@ -239,3 +239,20 @@ def test_images_beside_each_other_are_top_aligned_and_a_gap_apart():
         assert (out[:height, x : x + width] == part).all()
         assert (out[height:, x : x + width] == picture.PAPER).all()
         x += width + 7
+
+
+def test_a_colour_bars_end_values_are_written_under_its_ends():
+    """picture.colour_bar: the scale's low value starts at the bar's left end, its high value
+    ends at its right end (both under the bar)."""
+    obstacle, home = small_world()
+    r = Renderer(obstacle, home, cell=8)
+    values = np.linspace(-3.0, 12.0, 24).reshape(6, 4)
+    width = 300
+    bar = picture.colour_bar(r, Overlay(values, label="max Q"), width=width)
+    below = (bar[28:] < 200).any(axis=(0, 2))  # columns with ink under the bar
+    inked = np.flatnonzero(below)
+    low, high = picture.number(-3.0), picture.number(float(values[5, 2]))
+    assert inked.min() <= 4 + 4 and inked.max() >= width - 4 - 4  # the two ends (the bar's)
+    assert (
+        ~below[4 + lettering.width(low, 11) + 2 : width - 4 - lettering.width(high, 11) - 2]
+    ).all()

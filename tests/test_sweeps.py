@@ -420,6 +420,18 @@ def test_export_is_tidy_csv_per_run_and_per_set(tmp_path, capsys):
         assert sets[f"{metric}_ci95"].notna().all()
 
 
+def test_export_to_a_file_writes_what_it_prints(tmp_path, capsys):
+    """forage export -o FILE holds the bytes forage export prints, per run and per set."""
+    out = tmp_path / "out"
+    assert main(["sweep", str(write(tmp_path, TINY)), "--out", str(out), "--workers", "1"]) == 0
+    for per in ([], ["--per-set"]):
+        capsys.readouterr()
+        assert main(["export", str(out), *per]) == 0
+        printed = capsys.readouterr().out
+        assert main(["export", str(out), *per, "-o", str(tmp_path / "file.csv")]) == 0
+        assert (tmp_path / "file.csv").read_text() == printed
+
+
 def test_metrics_in_the_sweep_file_choose_the_exported_metrics(tmp_path):
     text = TINY.replace("seeds = [3, 4]", 'seeds = [3, 4]\nmetrics = ["reward", "pucks_home"]')
     out = tmp_path / "out"
