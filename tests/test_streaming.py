@@ -18,6 +18,7 @@ import pandas as pd
 import pytest
 
 from swarm_forage.cli import main
+from swarm_forage.errors import UsageError
 from swarm_forage.experiments import protocol
 from swarm_forage.experiments.output import CsvStream, save_frames
 from swarm_forage.experiments.protocol import SetTask, run_task, stream_task
@@ -178,6 +179,25 @@ def test_sets_too_large_to_hold_on_several_workers_are_refused(tmp_path, capsys,
     monkeypatch.setattr(rep, "_available_memory", lambda: 50_000_000)
     args = ["reproduce", "--runs", "100000", "--policies", "greedy", "--sets", "2"]
     one_line_error(capsys, [*args, "--workers", "2", "--out", str(tmp_path)], "--workers 1")
+
+
+@pytest.mark.parametrize("workers", [2, 3])
+def test_the_memory_check_holds_two_sets_a_worker_and_one_more(tmp_path, monkeypatch, workers):
+    """reproduce's check, with several workers: about two sets a worker in flight, and one
+    more, each held three times (the worker's table, its pickle, the copy here). It refuses
+    a request just over that estimate of the memory available, and lets one within it run."""
+    import swarm_forage.experiments.reproduce as rep
+
+    scenario = ForagingScenario(policy="greedy", runs=1000, steps_per_run=500)
+    tasks = [SetTask(scenario.params(), k, k, "kernel") for k in range(1, 6)]
+    _, held = protocol.row_sizes(tasks[0])
+    needed = 3 * held * 1000 * (2 * workers + 1)
+    monkeypatch.setattr(rep, "_available_memory", lambda: needed)
+    rep._check_size(tmp_path, tasks, workers)  # fits
+    monkeypatch.setattr(rep, "_available_memory", lambda: needed - 1)
+    with pytest.raises(UsageError, match=f"on {workers} workers would hold about"):
+        rep._check_size(tmp_path, tasks, workers)
+    rep._check_size(tmp_path, tasks, 1)  # one worker streams each set: no memory check
 
 
 @pytest.mark.parametrize(
