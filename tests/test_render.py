@@ -256,3 +256,20 @@ def test_a_colour_bars_end_values_are_written_under_its_ends():
     assert (
         ~below[4 + lettering.width(low, 11) + 2 : width - 4 - lettering.width(high, 11) - 2]
     ).all()
+
+
+def test_the_legends_swatches_are_round_dots_in_each_colour():
+    """picture's colour key: for each mode and for the puck, a round dot of its colour in a
+    dark rim (the same mirrored left-right and up-down, as tall as wide)."""
+    key = picture.card(["a card"], 400, legend=True)
+    for colour in [*MODE_COLOURS.values(), PUCK]:
+        inside = (key == colour).all(axis=-1)
+        rows, cols = np.flatnonzero(inside.any(axis=1)), np.flatnonzero(inside.any(axis=0))
+        assert len(rows) >= 3, colour
+        around = (slice(rows[0] - 3, rows[-1] + 4), slice(cols[0] - 3, cols[-1] + 4))
+        drawn = inside[around] | (key[around] == OUTLINE).all(axis=-1)
+        rows, cols = np.flatnonzero(drawn.any(axis=1)), np.flatnonzero(drawn.any(axis=0))
+        dot = drawn[rows[0] : rows[-1] + 1, cols[0] : cols[-1] + 1]
+        assert dot.shape[0] == dot.shape[1] > len(np.flatnonzero(inside.any(axis=1))), colour
+        assert (dot == dot[::-1]).all() and (dot == dot[:, ::-1]).all(), colour
+        assert 0.6 < dot.mean() < 0.95, colour  # a disc: about pi / 4 of its square
