@@ -23,8 +23,7 @@ that passed on the same sources, tests and map in an earlier session of the same
 mutant's run then takes first its group's test files that import the mutated module, then the
 others, each in the map's order, and within a file its tests fastest first, stopping at the
 first failure (``-x``): a killed mutant costs about its quickest failing test, a survivor its
-whole group. Each mutant's run is timed in ``mutants.log``, and ended as killed past three
-times its group's baseline and a minute (``baseline_times.json``). A mutant that changes only
+whole group. Each mutant's run is timed in ``mutants.log``. A mutant that changes only
 annotations of a module that defers them (``from __future__ import annotations``: nothing here
 evaluates them) is equivalent by construction, and reported as such without a test run.
 """
@@ -174,31 +173,6 @@ def only_annotations(name: str) -> bool:
     return deferred and _without_annotations(before) == _without_annotations(after)
 
 
-TIMES = HERE / "baseline_times.json"
-
-
-def _limit(name: str) -> float | None:
-    """How long a mutant's tests may run: three times its group's baseline, and a minute more
-    (a mutant that loops for ever is killed then, not at cosmic-ray's timeout)."""
-    times = json.loads(TIMES.read_text()) if TIMES.exists() else {}
-    return 3 * times[name] + 60 if name in times else None
-
-
-def _run_within(command: list[str], env: dict[str, str], limit: float | None) -> int:
-    """Run ``command``; past ``limit`` seconds end it and everything it started: a failure."""
-    process = subprocess.Popen(command, env=env, start_new_session=True)
-    try:
-        return process.wait(timeout=limit)
-    except subprocess.TimeoutExpired:
-        os.killpg(process.pid, 9)
-        process.wait()
-        print(f"killed: the tests ran over {limit:.0f} s (3 x their baseline + 60 s)", flush=True)
-        return 1
-    except BaseException:
-        os.killpg(process.pid, 9)
-        raise
-
-
 def test() -> int:
     """Run the mapped tests of the one module that differs from its pristine copy."""
     pristine = json.loads(PRISTINE.read_text())
@@ -217,9 +191,7 @@ def test() -> int:
         return 0
     group = group_of(mutated[0])
     start = time.monotonic()
-    code = _run_within(
-        [*PYTEST, *likeliest_first(mutated[0], group)], _env(group), _limit(group["name"])
-    )
+    code = subprocess.call([*PYTEST, *likeliest_first(mutated[0], group)], env=_env(group))
     with open(HERE / "mutants.log", "a") as log:
         took = time.monotonic() - start
         print(f"{mutated[0]}\t{group['name']}\t{took:.1f}\t{code}", file=log)
@@ -251,12 +223,9 @@ def baseline() -> int:
         if subprocess.call(tests, env=_env(group)):
             print(f"error: the unmutated tests of {name} fail", file=sys.stderr)
             return 2
-        took = time.monotonic() - start
-        print(f"baseline: {name}: {took:.0f} s", flush=True)
+        print(f"baseline: {name}: {time.monotonic() - start:.0f} s", flush=True)
         passed[name] = fingerprint
         PASSED.write_text(json.dumps(passed, indent=1, sort_keys=True))
-        times = json.loads(TIMES.read_text()) if TIMES.exists() else {}
-        TIMES.write_text(json.dumps({**times, name: round(took, 1)}, indent=1, sort_keys=True))
     return 0
 
 
