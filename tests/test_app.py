@@ -121,6 +121,22 @@ def test_play_stops_at_the_end_of_the_set(app: Rendered) -> None:
     assert "3 of 3 runs finished" in app.frame.learning
 
 
+def test_step_is_offered_while_paused_in_a_set_not_done(app: Rendered) -> None:
+    """PlayCard: Step is enabled while the set is paused and not done; disabled while it
+    plays, and once the set is done."""
+    assert not app.button("Step").disabled  # paused at the start
+    app.field(v.Select, "steps per frame").v_model = 2
+    app.button("▶").click()
+    wait_for(lambda: app.button("Step").disabled)
+    app.button("❚❚").click()
+    wait_for(lambda: not app.button("Step").disabled)
+    app.field(v.Select, "steps per frame").v_model = 50
+    app.button("▶").click()
+    wait_for(lambda: not app.model.value.running)
+    wait_for(lambda: app.button("▶").disabled)
+    assert app.button("Step").disabled
+
+
 def test_the_run_card_and_the_arena_show_the_same_step(app: Rendered) -> None:
     """A frame is read once: the card's step is the step the arena was drawn at."""
     painter = Painter()
