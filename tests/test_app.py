@@ -419,6 +419,18 @@ def test_timings_summarise_recent_frames() -> None:
     assert "frames/s" in text and "model 2.0 ms" in text and "render 4.0 ms" in text
 
 
+def test_timings_count_frames_a_second_between_the_first_and_the_last() -> None:
+    """Timings.summary: n frames sent over s seconds, first to last, are (n - 1) / s frames a
+    second, and as many times the steps a frame advanced after the first."""
+    from collections import deque
+
+    t = Timings()
+    for steps in (7, 10, 10, 30, 30):
+        t.add(0.002, 0.004, 0.001, steps)
+    t.sent = deque([10.0, 10.5, 11.0, 11.5, 12.0])  # when each was sent
+    assert t.summary().startswith("server: 2.0 frames/s · 40 steps/s · per frame")
+
+
 def test_settings_validation() -> None:
     assert problem(SMALL) is None
     assert problem({**SMALL, "n0": 20}) == "n0 = 20 must lie in [n_min, n_max] = [2, 15]"

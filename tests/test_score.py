@@ -285,12 +285,15 @@ def test_a_damaged_metric_cell_is_one_line_naming_file_column_and_row(
     ]
 
 
+@pytest.mark.parametrize("blank", ["", "   ", "\t "], ids=["empty", "spaces", "tab"])
 def test_the_line_of_a_damaged_cell_counts_blank_lines_and_the_first_bad_row_is_named(
-    tmp_path, capsys
+    tmp_path, capsys, blank
 ):
+    """Blank lines (empty, or only spaces and tabs, which read_csv skips too) count."""
+
     def edit(lines):
         lines = set_cell(set_cell(lines, 12, "collisions", "x"), 9, "pucks_home", "")
-        return [lines[0], "", *lines[1:5], "", *lines[5:]]  # two blank lines: +2 before line 9
+        return [lines[0], blank, *lines[1:5], blank, *lines[5:]]  # +2 lines before line 9
 
     code, err = score_lines(capsys, damaged(tmp_path, edit))
     assert code == 2 and len(err) == 1
