@@ -590,6 +590,21 @@ def test_rmax_reads_its_value_count_and_epsilon():
     assert me.table[1, 1, 0].tolist() == [3.0, 3.0, 4.0, 3.0]
 
 
+def test_rmax_takes_the_one_free_action_tried_fewer_than_c_times_whichever_it_is():
+    """R-max prefers a free pair tried fewer than C times, whatever its Q (here the worst);
+    a blocked one is not taken."""
+    params = RMax.Params(rmax_c=3, rmax_value=37.0, epsilon=0.0)
+    for k in range(4):
+        q_row, table_row = [9.0] * 4, [3.0] * 4
+        q_row[k], table_row[k] = -5.0, 2.0
+        me = robot(q_row, table_row=table_row)
+        for seed in range(5):
+            assert RMax.choose(me, SIGHT, params, 0, np.random.default_rng(seed)) == k
+        blocked = SIGHT._replace(free=rules.ALL_ACTIONS & ~(1 << k))
+        for seed in range(5):
+            assert RMax.choose(me, blocked, params, 0, np.random.default_rng(seed)) != k
+
+
 def test_fifo_list_reads_n0_n_min_and_n_max_separately():
     params = FifoList.Params(n0=5, n_min=3, n_max=6)
     memory = np.zeros(3 + 6, np.int64)
