@@ -120,10 +120,24 @@ def pytest_sessionfinish(session, exitstatus) -> None:
     DURATIONS.write_text(json.dumps(took, indent=0, sort_keys=True))
 
 
+def _test_files(group: dict) -> list[Path]:
+    """The group's test files, ``tests/conftest.py`` and the test modules they import."""
+    todo = [HERE / t for t in group["tests"] if t.endswith(".py")] + [HERE / "tests/conftest.py"]
+    found: set[Path] = set()
+    while todo:
+        path = todo.pop()
+        if path in found or not path.exists():
+            continue
+        found.add(path)
+        text = path.read_text(encoding="utf-8")
+        todo += [HERE / "tests" / f"{m}.py" for m in re.findall(r"^from tests\.(\w+) ", text, re.M)]
+    return sorted(found)
+
+
 def _fingerprint(group: dict) -> str:
-    """What a baseline of ``group`` depends on: its map entry, the sources and the tests."""
+    """What a baseline of ``group`` depends on: its map entry, the sources and its tests."""
     h = hashlib.sha1(json.dumps(group, sort_keys=True).encode())
-    for path in [*_sources(), *sorted((HERE / "tests").rglob("*.py"))]:
+    for path in [*_sources(), *_test_files(group)]:
         h.update(str(path.relative_to(HERE)).encode())
         h.update(path.read_bytes())
     return h.hexdigest()
