@@ -409,6 +409,17 @@ def test_the_learning_charts_panels_tile_it_two_a_row() -> None:
     assert all(x + each_w <= width and y + each_h <= height for x, y in places)
 
 
+@pytest.mark.parametrize("integer", [False, True])
+def test_an_axis_tops_at_the_lowest_round_number_above_every_value(integer) -> None:
+    """charts.top_of: the lowest of 1, 2, 4, 5, 10, 20 times a power of ten at or above the
+    highest value; for counts an even one."""
+    for high in [0.3, 0.45, 0.8, 1.0, 1.5, 3.0, 4.5, 5.0, 7.0, 12.0, 38.0, 45.0, 450.0, 2600.0]:
+        rounds = sorted(k * 10.0**e for k in (1, 2, 4, 5) for e in range(-2, 5))
+        rounds = [t for t in rounds if t >= high and (not integer or t % 2 == 0)]
+        top = charts.top_of(np.array([0.0, high]), fraction=False, integer=integer)
+        assert top == pytest.approx(rounds[0]), high
+
+
 def test_timings_summarise_recent_frames() -> None:
     t = Timings()
     assert t.summary() == ""

@@ -49,9 +49,10 @@ def across_runs() -> tuple[str, ...]:
 
 
 def top_of(values: np.ndarray, fraction: bool, integer: bool = False) -> float:
-    """A round top for the y axis, above every value (even for counts, so that the middle grid
-    line is a whole number too). For fractions: the lowest tenth that leaves 5% of headroom
-    above the highest value, from 10% to 100%."""
+    """A round top for the y axis, above every value: the lowest of 1, 2, 4, 5, 10 or 20 times
+    a power of ten at or above the highest value (for counts an even one, so that the middle
+    grid line is a whole number too; 1 or 2 when nothing is above 0). For fractions: the lowest
+    tenth that leaves 5% of headroom above the highest value, from 10% to 100%."""
     high = float(np.nanmax(values)) if len(values) else 0.0
     if fraction:
         return float(min(1.0, max(0.1, np.ceil(high * 10.5) / 10)))
