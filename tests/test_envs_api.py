@@ -321,6 +321,23 @@ def test_every_environment_takes_the_same_options_and_shows_them(make):
         make(render_mode="window")
 
 
+@pytest.mark.parametrize("make", CONSTRUCTORS, ids=["aec", "parallel", "single"])
+def test_every_environment_renders_each_mode_alike(make, capsys):
+    """render(): rgb_array is the project's renderer's frame, ansi the text map, human prints
+    that text (as reset and step do too) and returns None, in each environment."""
+    shown = {}
+    for mode in ("rgb_array", "ansi", "human"):
+        env = make(render_mode=mode, max_cycles=50)
+        env.reset(seed=3)
+        shown[mode] = env.render()
+        task = (env.aec if isinstance(env, SingleRobotEnv) else env).task
+    frame = Renderer.for_sim(task.sim).draw(task.sim)
+    assert isinstance(shown["rgb_array"], np.ndarray)
+    assert np.array_equal(shown["rgb_array"], frame)
+    assert shown["ansi"] == task.text() and shown["human"] is None
+    assert capsys.readouterr().out.endswith(f"{task.text()}\n")  # the last text printed
+
+
 def test_a_policy_agent_sets_the_learners_parameters_and_no_others():
     from swarm_forage.model.declarations import SCENARIO_PARAMS
 
