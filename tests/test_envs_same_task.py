@@ -112,7 +112,8 @@ def test_the_parallel_env_is_the_aec_round_given_the_same_actions():
             agent = aec.agent_selection
             aec.step(actions[agent])
             assert aec.rewards[agent] == rewards[agent]
-            assert aec.infos[agent]["action"] == infos[agent]["action"]
+            for said in ("action", "repelled", "event"):  # what each did, said alike
+                assert aec.infos[agent][said] == infos[agent][said], said
         for agent in observations:
             assert np.array_equal(aec.observe(agent), observations[agent])
         rounds += 1
