@@ -420,6 +420,22 @@ def test_an_axis_tops_at_the_lowest_round_number_above_every_value(integer) -> N
         assert top == pytest.approx(rounds[0]), high
 
 
+def test_the_run_charts_panels_stack_under_its_heading_inside_it() -> None:
+    """charts.run_chart: one panel per metric, stacked under the heading, each as tall as the
+    others and all inside the chart."""
+    import re
+
+    width, height = 420, 300
+    names = charts.within_run()
+    steps = np.arange(0, 101, dtype=float)
+    svg = charts.run_chart(steps, {n: steps for n in names}, run=1, width=width, height=height)
+    places = re.findall(r'<g transform="translate\((\d+),(\d+)\)">', svg)
+    each = (height - 22) // len(names)
+    assert [(int(x), int(y)) for x, y in places] == [(0, 22 + k * each) for k in range(len(names))]
+    assert 22 + len(names) * each <= height
+    assert re.search(f'viewBox="0 0 {width} {height}"', svg)
+
+
 def test_timings_summarise_recent_frames() -> None:
     t = Timings()
     assert t.summary() == ""

@@ -273,3 +273,18 @@ def test_the_legends_swatches_are_round_dots_in_each_colour():
         assert dot.shape[0] == dot.shape[1] > len(np.flatnonzero(inside.any(axis=1))), colour
         assert (dot == dot[::-1]).all() and (dot == dot[:, ::-1]).all(), colour
         assert 0.6 < dot.mean() < 0.95, colour  # a disc: about pi / 4 of its square
+
+
+@pytest.mark.parametrize("multiple", [2, 4, 16])
+def test_padding_reaches_the_next_multiple_each_way_with_paper(multiple):
+    """picture.pad: the image at the top left, on paper, to the least multiple of ``multiple``
+    pixels at or above each side; an image already of such sides comes back as it is."""
+    for h, w in [(5, 7), (1, 1), (16, 33), (8, 16)]:
+        image = np.arange(h * w * 3, dtype=np.uint8).reshape(h, w, 3)
+        out = picture.pad(image, multiple)
+        assert out.shape == (-(-h // multiple) * multiple, -(-w // multiple) * multiple, 3)
+        assert out.shape[0] - h < multiple and out.shape[1] - w < multiple
+        assert (out[:h, :w] == image).all()
+        assert (out[h:] == picture.PAPER).all() and (out[:, w:] == picture.PAPER).all()
+        if h % multiple == 0 and w % multiple == 0:
+            assert out is image
