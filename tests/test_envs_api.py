@@ -338,6 +338,23 @@ def test_every_environment_renders_each_mode_alike(make, capsys):
     assert capsys.readouterr().out.endswith(f"{task.text()}\n")  # the last text printed
 
 
+@pytest.mark.parametrize("move_steps", [1, 3])
+def test_max_cycles_is_the_rounds_of_an_episode_whatever_a_move_takes(move_steps):
+    """max_cycles rounds: steps_per_run = max_cycles * move_steps time-steps, and an episode
+    of the parallel env is truncated after max_cycles rounds."""
+    for make in CONSTRUCTORS:
+        env = make(max_cycles=7, move_steps=move_steps, robots=2)
+        task = (env.aec if isinstance(env, SingleRobotEnv) else env).task
+        assert task.scenario.steps_per_run == 7 * move_steps
+    env = foraging_v0.parallel_env(max_cycles=7, move_steps=move_steps, robots=2)
+    env.reset(seed=0)
+    rounds = 0
+    while env.agents:
+        *_, truncations, _ = env.step({a: 0 for a in env.agents})
+        rounds += 1
+    assert rounds == 7 and all(truncations.values())
+
+
 def test_a_policy_agent_sets_the_learners_parameters_and_no_others():
     from swarm_forage.model.declarations import SCENARIO_PARAMS
 
