@@ -288,3 +288,11 @@ def test_padding_reaches_the_next_multiple_each_way_with_paper(multiple):
         assert (out[h:] == picture.PAPER).all() and (out[:, w:] == picture.PAPER).all()
         if h % multiple == 0 and w % multiple == 0:
             assert out is image
+
+
+def test_writing_returns_the_x_just_after_the_text_even_where_it_is_clipped_away():
+    """lettering.write: the x just after the text, drawn or not (to place what follows)."""
+    image = np.full((20, 40, 3), 255, np.uint8)
+    width = lettering.width("max Q", 11)
+    for x, y in [(3, 2), (35, 2), (60, 2), (3, 30), (-100, 2)]:
+        assert lettering.write(image, x, y, "max Q", size=11) == x + width
