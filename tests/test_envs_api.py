@@ -441,3 +441,21 @@ def test_every_agent_of_a_swarm_sees_the_same_one_ending(ending):
     terminations, truncations = won(max_cycles=3)  # the default world: three robots, 3 rounds
     assert set(terminations) == {"robot_0", "robot_1", "robot_2"}
     assert all(truncations.values()) and not any(terminations.values())
+
+
+def test_outside_the_arena_the_local_view_is_wall_and_nothing_else(tmp_path):
+    # an arena without border walls, smaller than the view: the view runs past every side
+    arena = tmp_path / "open.txt"
+    arena.write_text("P..\n.R.\n..H\n")
+    env = foraging_v0.env(map=str(arena), robots=1, pucks=1, observation="local", view=7)
+    env.reset(seed=0)
+    walls, pucks, robots, home, carrying = env.observe("robot_0")  # the robot at (1, 1)
+    # row 0 is north: view cell (row, col) is arena cell x = col - 2, z = 4 - row (z up)
+    inside = np.zeros((7, 7), dtype=bool)
+    inside[2:5, 2:5] = True
+    assert walls[~inside].tolist() == [1.0] * 40 and walls[inside].sum() == 0
+    for channel in (pucks, robots, home):
+        assert channel[~inside].sum() == 0  # nothing is seen beyond the arena's edge
+    assert pucks[2, 2] == 1 and pucks.sum() == 1
+    assert home[3, 3] == home[4, 4] == 1 and home.sum() == 2  # a start (R) is in home, as H
+    assert robots.sum() == 0 and carrying.sum() == 0
