@@ -69,6 +69,8 @@ PLACEHOLDERS = {"FILE", "DIR", "OUT", "ADDR", "SPEC", "N"}
 # Flags the docs name that belong to other programs' command lines.
 OTHER_FLAGS = {
     "--nworkers": "dask worker's (docs/sweeps.md, Dask)",
+    "--warm-kernels": "pytest's, added by tests/conftest.py (make test)",
+    "--dist": "pytest-xdist's (make test: --dist loadgroup)",
 }
 # Columns of mesa.batch_run's rows that are Mesa's own, not the model's reporters.
 BATCH_RUN_COLUMNS = {"RunId", "iteration", "Step", "rng"}
@@ -294,7 +296,9 @@ def problem(token: str, columns: bool = False) -> str | None:
     if token.startswith("-") and re.match(r"--?[a-z]", token):
         flag = re.split(r"[ =]", token)[0]
         everywhere = set().union(*subcommands().values())
-        return None if flag in everywhere else f"{flag} is no flag of any forage subcommand"
+        if flag in everywhere or flag in OTHER_FLAGS:
+            return None
+        return f"{flag} is no flag of any forage subcommand"
     parts = [p.strip() for p in token.split(",")]
     if all(IDENTIFIER.fullmatch(p) for p in parts if p) and any(parts):
         names = column_names() if columns else known_names()
@@ -483,3 +487,15 @@ def test_the_check_finds_names_in_the_docs():
     assert {"pucks_home", "steps_per_run", "--param", "runs.csv"} <= tokens
     assert any(t.startswith("forage run ") for t in tokens)
     assert any(columns for _, _, columns in named)
+
+
+def test_the_pytest_flags_the_docs_name_are_pytests_own():
+    """``--warm-kernels`` (tests/conftest.py) and ``--dist`` (pytest-xdist) exist for pytest."""
+    import subprocess
+    import sys
+
+    out = subprocess.run(
+        [sys.executable, "-m", "pytest", "--help"], capture_output=True, text=True, cwd=ROOT
+    ).stdout
+    for flag in ("--warm-kernels", "--dist"):
+        assert flag in out, flag
