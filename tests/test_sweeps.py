@@ -238,17 +238,22 @@ def test_a_sigkilled_sweep_resumed_ends_with_exactly_the_uninterrupted_rows(tmp_
     assert export_text(out) == expected
 
 
-def test_a_dask_local_cluster_gives_the_same_export_as_local_processes(tmp_path, reference):
-    distributed = pytest.importorskip("distributed")
-    spec, expected = reference
-    with distributed.LocalCluster(
+def threads_cluster(distributed):
+    """A Dask cluster of two one-thread workers in this process, over TCP on localhost."""
+    return distributed.LocalCluster(
         n_workers=2,
         threads_per_worker=1,
         processes=False,
         protocol="tcp",
         host="127.0.0.1",
         dashboard_address=None,
-    ) as cluster:
+    )
+
+
+def test_a_dask_local_cluster_gives_the_same_export_as_local_processes(tmp_path, reference):
+    distributed = pytest.importorskip("distributed")
+    spec, expected = reference
+    with threads_cluster(distributed) as cluster:
         address = cluster.scheduler_address
         assert address.startswith("tcp://127.0.0.1:")
         code = main(["sweep", str(spec), "--out", str(tmp_path / "dask"), "--scheduler", address])
@@ -267,14 +272,7 @@ def test_a_sweep_given_a_scheduler_runs_its_tasks_on_the_clusters_workers(tmp_pa
         "distributed", reason="needs dask.distributed: pip install -e '.[cluster]'"
     )
     one = TINY.replace("seeds = [3, 4]", "seeds = [3]").replace(', "fifo-list"]', "]")
-    with distributed.LocalCluster(
-        n_workers=2,
-        threads_per_worker=1,
-        processes=False,
-        protocol="tcp",
-        host="127.0.0.1",
-        dashboard_address=None,
-    ) as cluster:
+    with threads_cluster(distributed) as cluster:
 
         def executed() -> int:
             return sum(w.state.executed_count for w in cluster.workers.values())
