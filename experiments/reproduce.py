@@ -43,14 +43,19 @@ from swarm_forage.experiments.protocol import (
     row_sizes,
     set_seeds,
 )
-from swarm_forage.experiments.score import load_reference, scored_columns, verdict_lines
+from swarm_forage.experiments.score import (
+    NEEDED,
+    load_reference,
+    scored_columns,
+    verdict_lines,
+)
 from swarm_forage.experiments.store import FILENAME, Store
 from swarm_forage.experiments.sweeps import open_store, pending, run_planned
 from swarm_forage.experiments.sweepspec import SweepSpec
 from swarm_forage.experiments.tables import provenance, run_columns, table1, table1_markdown
 from swarm_forage.model.declarations import DEFAULT_ROOT_SEED
 from swarm_forage.model.jit import SOURCE_DIGEST
-from swarm_forage.model.metrics import METRICS, table_metrics
+from swarm_forage.model.metrics import table_metrics
 from swarm_forage.model.scenario import ForagingScenario
 from swarm_forage.paths import results_dir
 
@@ -223,8 +228,7 @@ def _write_outputs(
 ) -> tuple[pd.DataFrame, str]:
     """runs.csv (streamed from the store), Table I, its figures and the provenance: of the sets
     these rules computed (sets of other rules, kept in the store, are left out)."""
-    reference = load_reference(None)
-    scored = ["policy", "set", "seed", "run", *scored_columns(reference)]
+    scored = [*NEEDED, *scored_columns(load_reference(None))]
     kept = []  # the columns the verdict reads, a few per run, kept while runs.csv streams
     with CsvStream(out / "runs.csv") as csv:
         for chunk in store.iter_runs(run_columns(), rulebook=SOURCE_DIGEST):
@@ -240,8 +244,7 @@ def _write_outputs(
         f"per policy; root seed {arguments['seed']}; engine {arguments['engine']}. "
         "Ours: mean over runs ± 95% CI over set means."
     )
-    reading = {m.reference: m.name for m in METRICS if m.table and m.reference}
-    verdict = verdict_lines(pd.concat(kept, ignore_index=True), reading)
+    verdict = verdict_lines(pd.concat(kept, ignore_index=True))
     markdown = table1_markdown(table, note) + "\n" + "\n".join(verdict) + "\n"
     save_frames(out, {"table1.csv": table})
     write_atomic(out / "table1.md", lambda p: p.write_text(markdown, encoding="utf-8"))

@@ -47,7 +47,7 @@ ALPHA = 0.05
 BASELINE = "random"  # random search: the policy every learner should beat
 PUCKS = "pucks_home"  # the reference's column it should be beaten in
 SETTLE = (3.0, 7.0)  # the paper: "the list size N maintains its range within 3 to 7"
-_NEEDED = ("policy", "set", "seed", "run")
+NEEDED = ("policy", "set", "seed", "run")  # the identifiers every scored run has
 
 
 @dataclass(frozen=True)
@@ -74,7 +74,7 @@ def load_results(path: Path | str, metrics: Sequence[str] = ()) -> pd.DataFrame:
     """Per-run rows from a ``forage reproduce`` or ``forage run`` folder, a sweep folder or a
     CSV file; ``UsageError`` naming the problem otherwise.
 
-    The file must hold runs, every column of ``_NEEDED`` and of ``metrics``, and in those that
+    The file must hold runs, every column of ``NEEDED`` and of ``metrics``, and in those that
     are numbers (``set``, ``seed``, ``run``, ``metrics``) a finite number in every cell
     (``tables.check_numbers``); the error names the file, the column and the row.
     """
@@ -104,7 +104,7 @@ def load_results(path: Path | str, metrics: Sequence[str] = ()) -> pd.DataFrame:
         row = csv_row(source, frame)
     else:
         raise UsageError(f"{path} holds no results (runs.csv or sweep.sqlite)")
-    missing = [c for c in _NEEDED if c not in frame]
+    missing = [c for c in NEEDED if c not in frame]
     if missing:
         raise UsageError(f"{source}: the results have no {missing[0]!r} column")
     if frame.empty:
@@ -475,14 +475,21 @@ def summary_lines(table: pd.DataFrame, top: int = 5) -> list[str]:
     return lines
 
 
+def table_reading() -> dict[str, str]:
+    """How Table I reads each reference column: the metric its table shows (``Metric.table``)."""
+    return {m.reference: m.name for m in METRICS if m.table and m.reference}
+
+
 def verdict_lines(
-    runs: pd.DataFrame, reading: dict[str, str], reference: pd.DataFrame | None = None
+    runs: pd.DataFrame, reading: dict[str, str] | None = None, reference: pd.DataFrame | None = None
 ) -> list[str]:
     """The verdict under a reproduce's Table I: ``forage score`` of ``runs`` (one world) against
     the paper's table, for the table's own ``reading`` of each column (reference column ->
     metric), then for the best reading where that differs, each with its line on random search.
     Results without every policy the paper ranks get one line saying they are not scored.
-    ``reference``: the paper's table unless given."""
+    ``reading``: Table I's own (``table_reading``) unless given; ``reference``: the paper's
+    table unless given."""
+    reading = table_reading() if reading is None else reading
     reference = load_reference(None) if reference is None else reference
     missing = [p for p in reference.dropna().index if p not in set(runs["policy"])]
     if missing:

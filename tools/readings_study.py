@@ -41,7 +41,7 @@ from swarm_forage.experiments.sweeps import sweep
 from swarm_forage.paths import data_file
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from calibration import LEARNERS, markdown, table_beside_paper
+from calibration import LEARNERS, _workers, markdown, spec_text, table_beside_paper
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "results"
@@ -70,12 +70,6 @@ CALIBRATION_SEED = 2013
 CONFIRMATION_SEEDS = (2016, 2017, 2018)
 SEEN_SEEDS = (2014, 2015)  # used by the first study: reported, not counted as held out
 EXTRA = ("collisions_robot", "collisions_wall", "policy_gauge", "steps")
-
-
-def _workers() -> int:
-    from swarm_forage.experiments.protocol import default_workers
-
-    return default_workers()
 
 
 def run(args: argparse.Namespace) -> None:
@@ -168,19 +162,16 @@ def _plain(value: Any) -> Any:
     return value.item() if isinstance(value, np.generic) else value
 
 
-def spec_text(name: str, world: dict[str, Any], seed: int) -> str:
-    lines = [f'[sweep]\nname = "{name}"\nseeds = 10\nroot_seed = {seed}\n', "[fixed]"]
+def world_spec(name: str, world: dict[str, Any], seed: int) -> str:
+    """One world, the paper's protocol at 100 mm cells, every policy: a sweep file's text."""
     fixed = {"world": "literal", "runs": 40, "steps_per_run": 30000, "cell_mm": 100, **world}
-    lines += [f"{k} = {json.dumps(v)}" for k, v in fixed.items()]
-    policies = ", ".join(json.dumps(p) for p in ("random", *LEARNERS))
-    lines += ["", "[vary]", f"policy = [{policies}]"]
-    return "\n".join(lines) + "\n"
+    return spec_text(name, fixed, {"policy": ["random", *LEARNERS]}, seed)
 
 
 def _sweep_world(name: str, world: dict[str, Any], seed: int) -> Path:
     spec = RESULTS / "specs" / f"{name}.toml"
     spec.parent.mkdir(parents=True, exist_ok=True)
-    spec.write_text(spec_text(name, world, seed))
+    spec.write_text(world_spec(name, world, seed))
     code = sweep(spec, out=RESULTS / name, workers=_workers())
     if code:
         raise SystemExit(f"sweep {name} ended with code {code}")
