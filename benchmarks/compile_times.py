@@ -1,14 +1,16 @@
 """Where numba's compile time goes: per policy, per engine, and per compiled function.
 
-    python benchmarks/compile_times.py                 # all nine policies, about 4 minutes
+    python benchmarks/compile_times.py                 # all nine policies, about a minute
     python benchmarks/compile_times.py greedy fifo-list
 
-Each policy compiles in a fresh process with an empty numba cache (``NUMBA_CACHE_DIR`` set to a
-new folder), as on a fresh clone: first the kernel (one tiny set), then the Mesa model's code
-(one tiny run). numba reports every compilation as an event (``numba:compile``); a function's
-*self* time is its compile time less that of the functions compiled while typing it (the rules
-it calls that are not inlined), so the column sums to the process's total. A benchmark, not a
-test: it asserts nothing.
+Each policy compiles in a fresh process, one after another, all sharing a numba cache that is
+empty at the start (``NUMBA_CACHE_DIR`` set to a new folder), as on a fresh clone: first the
+kernel (one tiny set), then the Mesa model's code (one tiny run). The paper's nine share one
+compiled engine, so the first of them pays for all nine and the others load it; with
+``--apart`` every policy gets an empty cache of its own. numba reports every compilation as an
+event (``numba:compile``); a function's *self* time is its compile time less that of the
+functions compiled while typing it (the rules it calls that are not inlined), so the column
+sums to the process's total. A benchmark, not a test: it asserts nothing.
 """
 
 from __future__ import annotations
@@ -60,16 +62,15 @@ def _measure(policy: str) -> dict:
     return {"policy": policy, "kernel": kernel, "mesa": mesa, "functions": dict(own)}
 
 
-def _in_fresh_process(policy: str) -> dict:
-    with tempfile.TemporaryDirectory() as cache:
-        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
-        out = subprocess.run(
-            [sys.executable, __file__, CHILD, policy],
-            env=env,
-            capture_output=True,
-            text=True,
-            check=True,
-        )
+def _in_fresh_process(policy: str, cache: str) -> dict:
+    env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+    out = subprocess.run(
+        [sys.executable, __file__, CHILD, policy],
+        env=env,
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
@@ -77,6 +78,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("policies", nargs="*")
     parser.add_argument("--top", type=int, default=8, help="functions listed per policy")
+    parser.add_argument("--apart", action="store_true", help="an empty cache for every policy")
     parser.add_argument(CHILD, help=argparse.SUPPRESS)  # the measuring process, fresh
     args = parser.parse_args()
     if args.child:
@@ -87,11 +89,12 @@ def main() -> None:
     names = args.policies or list(PAPER_POLICIES)
     print(f"load average {os.getloadavg()[0]:.2f} at start", flush=True)
     rows = []
-    for name in names:
-        row = _in_fresh_process(name)
-        rows.append(row)
-        kernel, mesa = row["kernel"], row["mesa"]
-        print(f"{name:22s} kernel {kernel:5.1f} s   Mesa model {mesa:5.1f} s", flush=True)
+    with tempfile.TemporaryDirectory() as shared:
+        for k, name in enumerate(names):
+            cache = os.path.join(shared, str(k) if args.apart else "all")
+            rows.append(row := _in_fresh_process(name, cache))
+            kernel, mesa = row["kernel"], row["mesa"]
+            print(f"{name:22s} kernel {kernel:5.1f} s   Mesa model {mesa:5.1f} s", flush=True)
     print("\n| policy | kernel, cold | Mesa model, cold | largest compiled functions (self s) |")
     print("|---|---|---|---|")
     for row in rows:

@@ -14,7 +14,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Iterable, Iterator
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, as_completed, wait
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -138,32 +138,29 @@ def compiled(policy: str, engine: str = "kernel") -> bool:
 
 
 def warm_up(
-    policies: Iterable[str],
-    engine: str = "kernel",
-    say: bool = False,
-    workers: int = 1,
-    here: bool = True,
+    policies: Iterable[str], engine: str = "kernel", say: bool = False, here: bool = True
 ) -> None:
-    """Compile each policy's code for ``engine`` that numba has not cached yet; with ``here``,
-    load every one into this process too.
+    """Compile the code for ``engine`` of each policy that numba has not cached yet; with
+    ``here``, load the cached ones into this process too.
 
-    The built-in policies not cached yet compile in up to ``workers`` processes at once (each
-    writes numba's disk cache, where later processes load them from); a policy registered
-    from your own code compiles here. With ``say``, each gets a line on stderr as it compiles
-    (seconds, once), so that a progress bar started afterwards times only the work.
+    The paper's nine policies share one compiled engine (``model.engine``), so one compile
+    serves all nine; a policy registered from your own code has its own, and so has each of
+    the nine with ``SWARM_FORAGE_ENGINES=per-policy``. With ``say``, each
+    compile gets a line on stderr (seconds, once), so that a progress bar started afterwards
+    times only the work.
     """
-    from swarm_forage.agents.policies import PAPER_POLICIES
+    from swarm_forage.model.engine import engine as compile_engine
+    from swarm_forage.model.engine import shares_engine
 
-    names = list(dict.fromkeys(policies))
-    cold = [name for name in names if not compiled(name, engine)]
-    apart = [name for name in cold if name in PAPER_POLICIES] if workers > 1 else []
-    if len(apart) > 1:  # several to compile: in processes at once
-        _compile_apart(apart, engine, say, min(workers, len(apart)))
-    else:
-        apart = []
-    for name in names:
-        if name in cold and name not in apart:
-            _say(say, f"compiling the {name} {engine} code, first use only ...", end="")
+    seen: set[int] = set()  # engines met already, by their compiled entry's identity
+    for name in dict.fromkeys(policies):
+        unit = id(compile_engine(name).advance)
+        if unit in seen:
+            continue
+        seen.add(unit)
+        if not compiled(name, engine):
+            what = "the paper's nine policies" if shares_engine(name) else f"policy {name}"
+            _say(say, f"compiling the {engine} code of {what}, first use only ...", end="")
             start = time.perf_counter()
             _tiny_set(name, engine)
             _say(say, f" {time.perf_counter() - start:.0f} s")
@@ -171,35 +168,9 @@ def warm_up(
             _tiny_set(name, engine)
 
 
-def _compile_apart(names: list[str], engine: str, say: bool, processes: int) -> None:
-    _say(
-        say,
-        f"compiling the {engine} code of {len(names)} policies in {processes} processes, "
-        "first use only:",
-    )
-    pool = ProcessPoolExecutor(
-        processes,
-        mp_context=multiprocessing.get_context("spawn"),
-        initializer=exit_with_parent,
-        initargs=(os.getpid(),),
-    )
-    try:
-        futures = {pool.submit(_timed_tiny_set, name, engine): name for name in names}
-        for future in as_completed(futures):
-            _say(say, f"  {futures[future]}: {future.result():.0f} s")
-    finally:
-        pool.shutdown(wait=True, cancel_futures=True)
-
-
 def _say(say: bool, text: str, end: str = "\n") -> None:
     if say:
         print(text, end=end, file=sys.stderr, flush=True)
-
-
-def _timed_tiny_set(policy: str, engine: str) -> float:
-    start = time.perf_counter()
-    _tiny_set(policy, engine)
-    return time.perf_counter() - start
 
 
 def _tiny_set(policy: str, engine: str) -> None:
@@ -244,7 +215,7 @@ def run_tasks[T, R](
                 progress(1)
             yield item, result
         return
-    warm_up(warm, workers=workers, here=False)
+    warm_up(warm, here=False)
     pool = ProcessPoolExecutor(
         workers,
         mp_context=multiprocessing.get_context("spawn"),

@@ -202,7 +202,7 @@ def run_planned(
     if client is None:  # compile first, saying so, so that the bar's rate and ETA are the work's
         for engine in dict.fromkeys(p.task.engine for p in todo):
             policies = [p.task.params["policy"] for p in todo if p.task.engine == engine]
-            warm_up(policies, engine, say=True, workers=1 if here else workers, here=here)
+            warm_up(policies, engine, say=True, here=here)
     results = None if here else run_dask(todo, client) if client else run_local(todo, workers)
     bar = tqdm(
         total=total,

@@ -1,26 +1,32 @@
-"""A policy's engine: the rulebook's templates compiled for one policy, for every driver.
+"""A policy's engine: the rulebook's templates compiled for the policies, for every driver.
 
-``engine(policy)`` binds a policy's ``choose`` and ``learn`` (and the metrics' chain) into the
-rule templates of ``model.rules`` and below, and returns them as one ``Engine``. Its heart is
-``advance``, one compiled function that both drivers call: the batch kernel (``model.kernel``)
-asks it to play whole sets on (``PLAY``); the Mesa model asks it for one robot's turn at a time
-(``TURN``), a set's and a run's start and end, and the metrics now. Compiling the step rule once
-per policy, for both drivers, halves a policy's first compile; and the step stays inlined in
-the batch loop, where a call would copy the set's record on every robot-step. The envs call
-``choose``, ``decide`` and ``learn``, the phases of a step. numba caches them on disk: the first
-compile of a policy takes seconds, later processes load it.
+``engine(policy)`` binds the policies' ``choose`` and ``learn`` (and the metrics' chain) into
+the rule templates of ``model.rules`` and below, and returns them as one ``Engine``. Its heart
+is ``advance``, one compiled function that both drivers call: the batch kernel
+(``model.kernel``) asks it to play whole sets on (``PLAY``); the Mesa model asks it for one
+robot's turn at a time (``TURN``), a set's and a run's start and end, and the metrics now. The
+envs call ``choose``, ``decide`` and ``learn``, the phases of a step.
+
+The step is inlined in the batch loop (a call would copy the set's record on every robot-step),
+and typing that inlined step is most of a first compile. So it is compiled once: for both
+drivers, and for all of the paper's nine policies together, whose rules sit behind tests of
+``params.policy`` (``PaperParams``; a well-predicted branch a decision). A policy registered
+from your own code gets an engine of its own, the same templates bound to it alone. numba
+caches them on disk: the first compile takes most of a minute, later processes load it.
 """
 
 from __future__ import annotations
 
 import hashlib
+import os
+from collections import namedtuple
 from dataclasses import dataclass
-from functools import cache
+from functools import cache, partial
 from typing import Any
 
 import numpy as np
 
-from swarm_forage.agents.policies import Policy, get_policy
+from swarm_forage.agents.policies import PAPER_POLICIES, Policy, get_policy
 from swarm_forage.model import rules
 from swarm_forage.model.fastcall import generator
 from swarm_forage.model.jit import internal, prefetch, rule, specialise
@@ -259,11 +265,113 @@ def close_round(sim):
 robot_step = policy_start_set = policy_start_run = write_metrics = rules._unbound
 
 
+# --- one compiled engine for the paper's nine policies -----------------------------------------
+# Each policy rule the step calls is a tree of tests of ``params.policy`` over the nine
+# policies' own rules (``_either``), all inlined: the step is typed once for the nine, and
+# the tree (four tests deep, not eight) keeps numba's copying of inlined code small.
+
+
+def choose_either(me, sight, params, t, rng):
+    """The ``choose`` of policy ``params.policy``: the lower half's below ``SPLIT``, else the
+    upper half's (each a policy's own rule, or a further split)."""
+    if params.policy < SPLIT:
+        return lower_choose(me, sight, params, t, rng)
+    return upper_choose(me, sight, params, t, rng)
+
+
+def learn_either(me, step, params, rng):
+    """The ``learn`` of policy ``params.policy`` (see ``choose_either``)."""
+    if params.policy < SPLIT:
+        lower_learn(me, step, params, rng)
+    else:
+        upper_learn(me, step, params, rng)
+
+
+def start_set_either(me, params):
+    """The ``start_set`` of policy ``params.policy`` (see ``choose_either``)."""
+    if params.policy < SPLIT:
+        lower_start_set(me, params)
+    else:
+        upper_start_set(me, params)
+
+
+def start_run_either(me, params):
+    """The ``start_run`` of policy ``params.policy`` (see ``choose_either``)."""
+    if params.policy < SPLIT:
+        lower_start_run(me, params)
+    else:
+        upper_start_run(me, params)
+
+
+def senses_by_field(params):
+    """Does the shared engine's policy sense? (``params.senses``, set by ``pack``)."""
+    return params.senses
+
+
+def senses_fixed(params):
+    """Does a policy's own engine's policy sense? A constant, bound by ``_compiled``."""
+    return SENSES
+
+
+SPLIT = 0
+SENSES = False
+lower_choose = upper_choose = lower_learn = upper_learn = rules._unbound
+lower_start_set = upper_start_set = lower_start_run = upper_start_run = rules._unbound
+
+
+def _either(template: Any, policies: tuple, rule_name: str, first: int = 0) -> Any:
+    """``rule_name`` of whichever of ``policies`` (``params.policy - first``) runs, compiled
+    as a tree of tests of ``params.policy`` over the policies' own rules, inlined."""
+    if len(policies) == 1:
+        return specialise(getattr(policies[0], rule_name), policies[0].NAME, inline=True)
+    half = len(policies) // 2
+    return specialise(
+        template,
+        f"{policies[0].NAME}_to_{policies[-1].NAME}",
+        inline=True,
+        SPLIT=first + half,
+        **{
+            f"lower_{rule_name}": _either(template, policies[:half], rule_name, first),
+            f"upper_{rule_name}": _either(template, policies[half:], rule_name, first + half),
+        },
+    )
+
+
+# the built-in classes, as registered when this module loads
+_PAPER: tuple[type[Policy], ...] = tuple(get_policy(name) for name in PAPER_POLICIES)
+
+
+def _paper_fields() -> tuple[str, ...]:
+    fields = ["policy", "senses"]
+    for policy in _PAPER:
+        fields += [f for f in policy.Params._fields if f not in fields]
+    return tuple(fields)
+
+
+#: The shared engine's parameter record: every built-in policy's fields, which one runs
+#: (``policy``, its index in ``PAPER_POLICIES``) and whether it senses.
+PaperParams = namedtuple("PaperParams", _paper_fields())
+
+
+def pack_paper(scenario: Any, policy: type[Policy]) -> Any:
+    """``scenario``'s parameters for the shared engine, running ``policy`` (a built-in one)."""
+    values: dict[str, Any] = {}
+    for other in _PAPER:
+        values.update(other.pack(scenario)._asdict())
+    values.update(policy.pack(scenario)._asdict())  # a shared name: the running policy's value
+    return PaperParams(
+        policy=_PAPER.index(policy),
+        senses="senses" in policy.CAPABILITIES,
+        **values,
+    )
+
+
 @dataclass(frozen=True, eq=False)
 class Engine:
     """A policy's compiled rules and drivers: what both drivers (and the RL env) call."""
 
     policy: type[Policy]
+    pack: Any  # (scenario) -> the parameter record these rules read
     choose: Any  # (me, sight, clock, protocol, params, rng) -> a: the policy's half of decide
     decide: Any  # (sim, i, params, rng) -> (a, forced)
     learn: Any  # (me, move, physics, params, rng)
@@ -275,30 +383,66 @@ class Engine:
     advance: Any  # (sim, params, out, handle) -> runs written: what both drivers run
 
 
+#: ``SWARM_FORAGE_ENGINES``: ``shared`` (the default) compiles the paper's nine as one engine,
+#: ``per-policy`` each on its own: about 12 s more compiling per policy, for a kernel up to a
+#: third faster on the cheapest policies (README, Speed). The results are the same.
+ENGINES_VARIABLE = "SWARM_FORAGE_ENGINES"
+ENGINE_CHOICES = ("shared", "per-policy")
+
+
+def shares_engine(policy: type[Policy] | str) -> bool:
+    """Does ``policy`` run on the paper's shared engine (here, with ``SWARM_FORAGE_ENGINES``)?"""
+    choice = os.environ.get(ENGINES_VARIABLE, "shared")
+    if choice not in ENGINE_CHOICES:
+        raise ValueError(f"{ENGINES_VARIABLE}={choice!r} is not one of {', '.join(ENGINE_CHOICES)}")
+    return choice == "shared" and get_policy(policy) in _PAPER
+
+
 def engine(policy: type[Policy] | str) -> Engine:
-    """Compile (or load from numba's cache) the drivers for one policy (a class or its name)."""
+    """Compile (or load from numba's cache) the drivers for one policy (a class or its name).
+
+    The paper's nine share one compiled engine (their ``pack`` says which one runs), unless
+    ``SWARM_FORAGE_ENGINES=per-policy``; a policy of your own gets its own.
+    """
     metrics = tuple((m.name, m.rule) for m in METRICS)
-    return _engine(get_policy(policy), metrics)
+    return _engine(get_policy(policy), metrics, shares_engine(policy))
 
 
 @cache
-def _engine(policy: type[Policy], metrics: tuple) -> Engine:
-    tag = policy.NAME
-    senses = "senses" in policy.CAPABILITIES
-    # inlined at numba's level: a call would copy the robot's record (its arrays' structs)
+def _engine(policy: type[Policy], metrics: tuple, shared: bool) -> Engine:
+    if shared:
+        return Engine(policy, partial(pack_paper, policy=policy), **_compiled(_PAPER, metrics))
+    return Engine(policy, policy.pack, **_compiled((policy,), metrics))
+
+
+@cache
+def _compiled(policies: tuple[type[Policy], ...], metrics: tuple) -> dict[str, Any]:
+    alone = len(policies) == 1
+    tag = policies[0].NAME if alone else "paper"
+    how = {"inline": True}
     bound = {
-        "policy_choose": specialise(policy.choose, tag, inline=True),
-        "policy_learn": specialise(policy.learn, tag, inline=True),
+        "policy_choose": _either(choose_either, policies, "choose"),
+        "policy_learn": _either(learn_either, policies, "learn"),
+        "policy_senses": (
+            specialise(senses_fixed, tag, SENSES="senses" in policies[0].CAPABILITIES, **how)
+            if alone
+            else specialise(senses_by_field, tag, **how)
+        ),
     }
-    choose = specialise(rules.choose, tag, inline=True, POLICY_SENSES=senses, **bound)
-    decide = specialise(rules.decide, tag, inline=True, POLICY_SENSES=senses, choose=choose)
-    learn = specialise(rules.learn, tag, inline=True, **bound)
-    step = specialise(rules.robot_step, tag, inline=True, decide=decide, learn=learn)
+    # inlined at numba's level: a call would copy the robot's record (its arrays' structs)
+    choose = specialise(rules.choose, tag, **how, **bound)
+    senses = bound["policy_senses"]
+    decide = specialise(rules.decide, tag, **how, policy_senses=senses, choose=choose)
+    learn = specialise(rules.learn, tag, **how, **bound)
+    step = specialise(rules.robot_step, tag, **how, decide=decide, learn=learn)
     names = ",".join(name for name, _ in metrics)
     chain = f"metrics_{hashlib.sha1(names.encode()).hexdigest()[:10]}"
     write = compose(list(METRICS))
-    begins = {"policy_start_run": internal(policy.start_run), "reset_world": internal(reset_world)}
-    sets = {"policy_start_set": internal(policy.start_set)}
+    begins = {
+        "policy_start_run": _either(start_run_either, policies, "start_run"),
+        "reset_world": internal(reset_world),
+    }
+    sets = {"policy_start_set": _either(start_set_either, policies, "start_set")}
     ends = {"write_metrics": write, "finish_run": internal(finish_run)}
     # The parts of advance take the whole Sim: compiled without Python wrappers.
     parts = {
@@ -308,15 +452,14 @@ def _engine(policy: type[Policy], metrics: tuple) -> Engine:
         "measure": specialise(measure, chain, internal=True, write_metrics=write),
         "start_set": specialise(start_set, tag, internal=True, **sets),
     }
-    return Engine(
-        policy=policy,
-        choose=choose,
-        decide=decide,
-        learn=learn,
-        robot_step=step,
-        start_set=specialise(start_set, tag, **sets),
-        start_run=specialise(start_run, tag, **begins),
-        close_run=specialise(close_run, chain, **ends),
-        measure=specialise(measure, chain, write_metrics=write),
-        advance=specialise(advance, tag, **parts),
-    )
+    return {
+        "choose": choose,
+        "decide": decide,
+        "learn": learn,
+        "robot_step": step,
+        "start_set": specialise(start_set, tag, **sets),
+        "start_run": specialise(start_run, tag, **begins),
+        "close_run": specialise(close_run, chain, **ends),
+        "measure": specialise(measure, chain, write_metrics=write),
+        "advance": specialise(advance, tag, **parts),
+    }

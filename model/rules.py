@@ -15,8 +15,9 @@ A robot's step has three phases, each written once:
 ``learn``   Q-learning (eq. 15), then the policy's own bookkeeping.
 
 ``choose``, ``decide``, ``learn`` and ``robot_step`` (all three phases in a row) are templates
-compiled once per policy by ``model.engine.engine``, which binds ``policy_choose`` and
-``policy_learn``. The RL environments (``swarm_forage.envs``) call the same phases one at a time.
+compiled by ``model.engine.engine``, which binds ``policy_choose``, ``policy_learn`` and
+``policy_senses`` (to one policy's rules, or to the paper's nine behind tests of which one
+runs). The RL environments (``swarm_forage.envs``) call the same phases one at a time.
 """
 
 from __future__ import annotations
@@ -625,11 +626,11 @@ def choose(me, sight, clock, protocol, params, rng):
     ``sight`` is what the robot senses (``sense``); a policy that does not sense gets
     ``unsensed`` instead. ``sight.free`` is the actions it may choose among: all four, or
     (``available_actions = "free"``, reading R6) the moves ``sight`` shows as free. The policy
-    also sees the clock ``t`` of eq. (6). Compiled per policy by ``engine``; the RL
+    also sees the clock ``t`` of eq. (6). Compiled by ``engine``; the RL
     environment's ``PolicyAgent`` calls it too.
     """
     free = free_moves(sight, me.x, me.z) if protocol.free_moves_only else ALL_ACTIONS
-    if POLICY_SENSES:
+    if policy_senses(params):
         sight = Sight(sight.x, sight.z, sight.g, free)
     else:
         sight = unsensed(me.x, me.z, me.g, free)
@@ -640,7 +641,7 @@ def decide(sim, i, params, rng):
     """Robot ``i``'s action: repulsion's when another robot is near, else the policy's.
 
     Returns ``(a, forced)``. The policy sees the robot's own state and arrays, what it senses
-    (only if the policy ``SENSES``) and the clock ``t``. Compiled per policy by ``engine``.
+    (only if the policy senses, ``policy_senses``) and the clock ``t``. Compiled by ``engine``.
     """
     a = repulsion(sim, i, rng)
     if a >= 0:
@@ -648,7 +649,7 @@ def decide(sim, i, params, rng):
     me = robot(sim.swarm, i)
     # sensing costs four neighbour lookups; a policy that does not sense never pays for them,
     # unless it may choose only among the free moves (which it senses then)
-    if POLICY_SENSES or sim.protocol.free_moves_only:
+    if policy_senses(params) or sim.protocol.free_moves_only:
         sight = sense(cells(sim.site, sim.floor), me.x, me.z, me.g)
     else:
         sight = unsensed(me.x, me.z, me.g, ALL_ACTIONS)
@@ -661,7 +662,7 @@ def learn(me, move, physics, params, rng):
     ``me`` is the robot as it was before the move. The policy learns from the action actually
     taken, also when repulsion chose it; unless ``repulsion_learning = "skipped"`` (reading R5),
     when a move repulsion chose is not learned from at all: no Q update, no bookkeeping.
-    Compiled per policy by ``engine``.
+    Compiled by ``engine``.
     """
     if move.forced and not physics.learn_repelled:
         return
@@ -670,7 +671,7 @@ def learn(me, move, physics, params, rng):
 
 
 def robot_step(sim, i, params, rng):
-    """One robot's step: decide, act, learn. Returns the ``Move``. Compiled per policy."""
+    """One robot's step: decide, act, learn. Returns the ``Move``. Compiled by ``engine``."""
     a, forced = decide(sim, i, params, rng)
     me = robot(sim.swarm, i)
     move = act(sim, i, a, forced)
@@ -679,9 +680,8 @@ def robot_step(sim, i, params, rng):
 
 
 def _unbound(*args):  # pragma: no cover - replaced by model.engine.engine
-    raise NotImplementedError("bound per policy by swarm_forage.model.engine.engine")
+    raise NotImplementedError("bound by swarm_forage.model.engine.engine")
 
 
-# Bound per policy by ``engine``; the names exist here so that the module reads (and lints) whole.
-policy_choose = policy_learn = _unbound
-POLICY_SENSES = False
+# Bound by ``engine``; the names exist here so that the module reads (and lints) whole.
+policy_choose = policy_learn = policy_senses = _unbound

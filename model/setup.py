@@ -46,7 +46,7 @@ class SetUp:
     where: Layout
     policy: type[Policy]
     engine: Engine
-    params: Any  # ``policy.pack(scenario)``: the policy's parameters as a named record
+    params: Any  # ``engine.pack(scenario)``: the parameters as the engine's rules read them
     sim: Sim
 
 
@@ -62,7 +62,8 @@ def set_up(
     policy = get_policy(scenario.policy)
     where = layout(scenario) if where is None else where
     sim = allocate(scenario, where, policy, log_rows if events else 0)
-    return SetUp(scenario, where, policy, engine(policy), policy.pack(scenario), sim)
+    compiled = engine(policy)
+    return SetUp(scenario, where, policy, compiled, compiled.pack(scenario), sim)
 
 
 def allocate(

@@ -160,9 +160,8 @@ def pytest_addoption(parser: pytest.Parser) -> None:
     parser.addoption(
         "--warm-kernels",
         action="store_true",
-        help="compile the nine policies' kernel and Mesa code that numba has not cached yet, "
-        "one process per core, before pytest-xdist's workers start (make test), so that no two "
-        "workers compile the same policy",
+        help="compile the nine policies' kernel and Mesa code that numba has not cached yet "
+        "before pytest-xdist's workers start (make test), so that no two workers compile it",
     )
 
 
@@ -170,7 +169,7 @@ def pytest_configure(config: pytest.Config) -> None:
     if not config.getoption("--warm-kernels") or hasattr(config, "workerinput"):
         return  # asked for, and only in the process that starts the workers
     from swarm_forage.agents.policies import PAPER_POLICIES
-    from swarm_forage.experiments.protocol import default_workers, warm_up
+    from swarm_forage.experiments.protocol import warm_up
 
     for engine in ("kernel", "mesa"):
-        warm_up(PAPER_POLICIES, engine, say=True, workers=default_workers(), here=False)
+        warm_up(PAPER_POLICIES, engine, say=True, here=False)

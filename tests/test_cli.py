@@ -255,7 +255,7 @@ def test_a_first_use_says_it_compiles_before_the_progress_bar_and_a_second_does_
     args = ["run", "--policy", "greedy", "--runs", "1", "--steps", "50", "--out", str(tmp_path)]
     first = subprocess.run([*FORAGE, *args], capture_output=True, text=True, env=env, timeout=600)
     assert first.returncode == 0, first.stderr
-    said = "compiling the greedy kernel code, first use only ..."
+    said = "compiling the kernel code of the paper's nine policies, first use only ..."
     assert said in first.stderr
     assert first.stderr.index(said) < first.stderr.index("greedy set")
     again = subprocess.run([*FORAGE, *args], capture_output=True, text=True, env=env, timeout=600)
@@ -283,3 +283,11 @@ def test_reproduce_prints_the_verdict_of_forage_score_under_its_table(tmp_path, 
     # without every policy Table I ranks there is no verdict, and the line says why
     assert main([*args, "--policies", "greedy", "rmax", "--out", str(tmp_path / "two")]) == 0
     assert "verdict: not scored" in capsys.readouterr().out
+
+
+def test_an_unknown_engines_setting_gets_one_line_and_exit_code_2(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("SWARM_FORAGE_ENGINES", "fastest")
+    args = ["run", "--policy", "greedy", "--runs", "1", "--steps", "20", "--out", str(tmp_path)]
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "SWARM_FORAGE_ENGINES='fastest' is not one of" in err[0]

@@ -349,3 +349,87 @@ def test_a_policy_parameter_named_like_the_scenarios_is_refused_in_either_import
     assert result.returncode == 0, result.stderr
     assert "refused: policy 'clash': 'alpha' is a scenario parameter already" in result.stdout
     assert "alpha: 0.1" in result.stdout  # the scenario's own default, not the policy's 0.5
+
+
+# --- the paper's nine share one compiled engine ---------------------------------------------
+
+
+def test_the_paper_policies_share_one_compiled_engine_and_an_own_policy_has_its_own():
+    from swarm_forage.model.engine import engine
+    from swarm_forage.model.scenario import ForagingScenario
+
+    shared = {id(engine(name).advance) for name in PAPER_POLICIES}
+    assert len(shared) == 1
+
+    class OwnGreedy(Greedy):
+        NAME = "own-greedy"
+
+    assert id(engine(OwnGreedy).advance) not in shared
+    assert engine(OwnGreedy).pack(ForagingScenario()) == Greedy.Params()
+
+
+@pytest.mark.parametrize("name", PAPER_POLICIES)
+def test_the_shared_engine_runs_each_paper_policy_on_its_own_rules_and_parameters(name):
+    """For each of the nine, the shared engine's choose, learn and starts of a set and a run do
+    exactly what the policy's own rules do, with its own parameter values, draw for draw."""
+    from swarm_forage.model.state import CLOCK_SLOTS, Move
+
+    policy = get_policy(name)
+    bench = Bench(6, 6, robots=2, policy=name, epsilon=0.3, decay=0.5)
+    engine, shared, sim = bench.engine, bench.params, bench.sim
+    own = policy.pack(bench.scenario)
+    assert shared.policy == PAPER_POLICIES.index(name)
+    assert shared.senses == ("senses" in policy.CAPABILITIES)
+    assert {f: getattr(shared, f) for f in own._fields} == own._asdict()
+
+    swarm, noise = sim.swarm, np.random.default_rng(7)
+    # the set's start: the engine's on the set, the policy's on a copy of each robot's arrays
+    q, table, memory = swarm.q.copy(), swarm.table.copy(), swarm.memory.copy()
+    engine.start_set(sim, shared)
+    for i in range(2):
+        policy.start_set(Robot(i, 0, 0, 0, q[i], table[i], memory[i], np.zeros(2)), own)
+    assert np.array_equal(q, swarm.q) and np.array_equal(table, swarm.table)
+    assert np.array_equal(memory, swarm.memory)
+    engine.start_run(sim, shared, np.random.default_rng(0))  # the world reset, then the policy's
+    for i in range(2):
+        policy.start_run(Robot(i, 0, 0, 0, q[i], table[i], memory[i], np.zeros(2)), own)
+    assert np.array_equal(memory, swarm.memory)
+
+    clock = np.zeros(CLOCK_SLOTS, np.int64)
+    clock[rules.SET_STEP] = clock[rules.RUN_STEP] = 40
+    t = rules.policy_clock(clock, sim.protocol)
+    sight = rules.sense(rules.cells(sim.site, sim.floor), 2, 3, 0)
+    seen = sight if "senses" in policy.CAPABILITIES else rules.unsensed(2, 3, 0, sight.free)
+    for draw in range(30):
+        swarm.q[0] = noise.normal(size=swarm.q[0].shape)
+        swarm.table[0] = noise.uniform(0.1, 1.0, size=swarm.table[0].shape)
+        me = Robot(0, 2, 3, 0, swarm.q[0], swarm.table[0], swarm.memory[0], swarm.gauge[0])
+        mine = Robot(0, 2, 3, 0, *(a.copy() for a in me[4:]))
+        got = engine.choose(me, sight, clock, sim.protocol, shared, np.random.default_rng(draw))
+        assert got == policy.choose(mine, seen, own, t, np.random.default_rng(draw))
+        move = Move(got, False, rules.MOVED, -1.0, 2, 3, 0, 2 + rules.DX[got], 3 + rules.DZ[got], 0)
+        engine.learn(me, move, sim.physics, shared, np.random.default_rng(draw))
+        old, new = rules.q_update(mine, move, sim.physics)
+        step = Learned(move.a, old, new, move.nx, move.nz, move.ng)
+        policy.learn(mine, step, own, np.random.default_rng(draw))
+        assert all(np.array_equal(a, b) for a, b in zip(me[4:], mine[4:], strict=True))
+
+
+def test_a_paper_policy_on_its_own_engine_runs_the_set_the_shared_engine_runs(monkeypatch):
+    """``SWARM_FORAGE_ENGINES=per-policy`` compiles FIFO-list alone (the last of the nine in
+    the shared engine's tree, the one that senses); the set is the same to the last number."""
+    from swarm_forage.model.engine import engine
+    from swarm_forage.model.kernel import simulate_set
+    from swarm_forage.model.scenario import ForagingScenario
+
+    scenario = ForagingScenario(policy="fifo-list", runs=3, steps_per_run=2_000)
+    shared = simulate_set(scenario, 11, trace_every=5, events=True)
+    monkeypatch.setenv("SWARM_FORAGE_ENGINES", "per-policy")
+    assert engine("fifo-list").pack(scenario) == FifoList.pack(scenario)
+    own = simulate_set(scenario, 11, trace_every=5, events=True)
+    assert own.runs.equals(shared.runs) and own.events.equals(shared.events)
+    assert np.array_equal(own.trace, shared.trace) and np.array_equal(own.q, shared.q)
+    assert np.array_equal(own.memory, shared.memory)
+    monkeypatch.setenv("SWARM_FORAGE_ENGINES", "fastest")
+    with pytest.raises(ValueError, match="SWARM_FORAGE_ENGINES='fastest' is not one of shared"):
+        engine("fifo-list")

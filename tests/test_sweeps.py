@@ -595,15 +595,13 @@ def test_a_failing_task_is_not_stored_and_is_retried_on_resume(tmp_path, capsys,
     assert len(export_frame(out)) == 4 * 2
 
 
-def test_policies_not_cached_yet_compile_in_processes_at_once_and_say_so(monkeypatch, capsys):
+def test_the_paper_policies_not_cached_yet_compile_once_for_all_nine_and_say_so(
+    monkeypatch, capsys
+):
     from swarm_forage.experiments import protocol
 
-    # as on a fresh install: numba has neither cached (the processes then load them from disk)
+    # as on a fresh install: numba has nothing cached (this test's cache has, so it is quick)
     monkeypatch.setattr(protocol, "compiled", lambda policy, engine="kernel": False)
-    protocol.warm_up(["greedy", "random", "greedy"], say=True, workers=2, here=False)
-    err = capsys.readouterr().err.splitlines()
-    assert err[0] == "compiling the kernel code of 2 policies in 2 processes, first use only:"
-    assert sorted(line.split(":")[0] for line in err[1:]) == ["  greedy", "  random"]
-    protocol.warm_up(["greedy"], say=True, workers=2)  # one alone compiles here
-    (line,) = capsys.readouterr().err.splitlines()
-    assert line.startswith("compiling the greedy kernel code, first use only ... ")
+    protocol.warm_up(["greedy", "random", "greedy", "fifo-list"], say=True)
+    (line,) = capsys.readouterr().err.splitlines()  # one engine, one compile, one line
+    assert line.startswith("compiling the kernel code of the paper's nine policies, first use only")
