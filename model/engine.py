@@ -383,18 +383,19 @@ class Engine:
     advance: Any  # (sim, params, out, handle) -> runs written: what both drivers run
 
 
-#: ``SWARM_FORAGE_ENGINES``: ``shared`` (the default) compiles the paper's nine as one engine,
-#: ``per-policy`` each on its own: about 12 s more compiling per policy, for a kernel up to a
-#: third faster on the cheapest policies (README, Speed). The results are the same.
-ENGINES_VARIABLE = "SWARM_FORAGE_ENGINES"
+#: What ``SWARM_FORAGE_ENGINES`` may say: ``shared`` (the default) compiles the paper's nine as
+#: one engine, ``per-policy`` each on its own: about 12 s more compiling per policy, for a
+#: kernel up to a third faster on the cheapest policies (README, Speed). The results are the same.
 ENGINE_CHOICES = ("shared", "per-policy")
 
 
 def shares_engine(policy: type[Policy] | str) -> bool:
     """Does ``policy`` run on the paper's shared engine (here, with ``SWARM_FORAGE_ENGINES``)?"""
-    choice = os.environ.get(ENGINES_VARIABLE, "shared")
+    choice = os.environ.get("SWARM_FORAGE_ENGINES", "shared")
     if choice not in ENGINE_CHOICES:
-        raise ValueError(f"{ENGINES_VARIABLE}={choice!r} is not one of {', '.join(ENGINE_CHOICES)}")
+        raise ValueError(
+            f"SWARM_FORAGE_ENGINES={choice!r} is not one of {', '.join(ENGINE_CHOICES)}"
+        )
     return choice == "shared" and get_policy(policy) in _PAPER
 
 

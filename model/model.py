@@ -101,7 +101,7 @@ class ForagingModel(mesa.Model):
         # The policy's compiled code is the batch kernel's own (``Engine.advance``), asked for one
         # robot's turn or one moment of the protocol at a time, at the cost of the call alone
         # (``model.fastcall``); ``_out`` says what, and holds what it did.
-        self._handle = rng_handle(self.rng)
+        self._handle_of: np.random.Generator | None = None  # whose handle _handle holds
         self._out = output(scenario.robots)
         self._advance = direct(self.engine.advance, self.sim, self.params, self._out, self._handle)
         self._call(BEGIN_SET)
@@ -121,6 +121,14 @@ class ForagingModel(mesa.Model):
         self._start_run()
         if collect_steps:
             self._collect()
+
+    @property
+    def _handle(self) -> tuple[int, ...]:
+        """The handle (``rng_handle``) of the model's Generator, ``self.rng``. Renewed when the
+        Generator is replaced (Mesa's ``reset_rng``): an old handle points into a freed one."""
+        if self._handle_of is not self.rng:
+            self._handle_of, self._handle_now = self.rng, rng_handle(self.rng)
+        return self._handle_now
 
     def _call(self, command: int, robot: int = -1) -> int:
         """``Engine.advance`` asked for ``command`` (``model.engine``: TURN, BEGIN_RUN...)."""

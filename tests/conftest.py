@@ -45,9 +45,9 @@ class Bench:
         opened = set_up(self.scenario, events=events > 0, log_rows=events, where=layout)
         self.policy, self.engine, self.params = opened.policy, opened.engine, opened.params
         self.sim: Sim = opened.sim
+        # the drivers' own compiled code (``Engine.advance``), asked for one thing at a time,
+        # drawing from ``rng`` through its handle
         self.rng = np.random.default_rng(0)
-        # the drivers' own compiled code (``Engine.advance``), asked for one thing at a time
-        self._handle = rng_handle(self.rng)
         self._out = output(robots)
         self.start_set()
         self.sim.floor.occupant[:] = -1
@@ -62,6 +62,16 @@ class Bench:
         self.pos[i] = (x, z)
         self.occupant[x, z] = i
         self.sim.swarm.carrying[i] = g
+
+    @property
+    def rng(self) -> np.random.Generator:
+        return self._rng
+
+    @rng.setter
+    def rng(self, rng: np.random.Generator) -> None:
+        # a handle is valid only while its Generator lives: a new Generator, a new handle (the
+        # old one, left behind, pointed into a freed Generator: a segfault, now and then)
+        self._rng, self._handle = rng, rng_handle(rng)
 
     def prefer(self, i: int, action: int) -> None:
         """Make ``action`` robot i's greedy choice in its current state."""

@@ -136,7 +136,20 @@ def _code_names() -> set[str]:
                     and isinstance(node.slice.value, str)
                 ):
                     names.add(node.slice.value)
+                elif _reads_environment(node):  # os.environ.get("SWARM_FORAGE_ENGINES", ...)
+                    names.add(node.args[0].value)
     return names
+
+
+def _reads_environment(node: ast.AST) -> bool:
+    return (
+        isinstance(node, ast.Call)
+        and isinstance(node.func, ast.Attribute)
+        and ast.unparse(node.func) in ("os.environ.get", "os.getenv")
+        and bool(node.args)
+        and isinstance(node.args[0], ast.Constant)
+        and isinstance(node.args[0].value, str)
+    )
 
 
 def _example_names() -> set[str]:

@@ -277,3 +277,17 @@ def test_open_field_scales_and_places_every_robot():
     starts = arena.starts(1000, pucks=arena.puck_cells)
     assert len({tuple(c) for c in starts}) == 1000
     assert not arena.obstacle[starts[:, 0], starts[:, 1]].any()
+
+
+def test_after_mesa_reset_rng_the_model_draws_from_its_new_generator():
+    # the compiled turns draw through a handle on the Generator; Mesa's reset_rng replaces it
+    models = [ForagingModel(policy="epsilon-greedy", rng=3, steps_per_run=900) for _ in range(3)]
+    for model in models[:2]:
+        model.reset_rng(99)
+    new = models[0].rng.bit_generator.state["state"]["state"]
+    for model in models:
+        for _ in range(5):
+            model.step()
+    assert models[0].rng.bit_generator.state["state"]["state"] != new  # it drew from it
+    assert np.array_equal(models[0].q, models[1].q)  # the same new seed, the same draws
+    assert not np.array_equal(models[0].q, models[2].q)  # not the old Generator's

@@ -19,8 +19,10 @@ A policy is a class with static, compiled (``@rule``) methods of fixed signature
     at every run start (FIFO-list empties its list here).
 
 ``params`` is ``pack(scenario)``: a named record with one field per declared parameter
-(``PARAMS``, each a ``model.params.Param``), plus any ``derive`` adds. ``CAPABILITIES`` says what
-the policy does beyond choosing, for the drivers and the app (``CAPABILITIES`` below).
+(``PARAMS``, each a ``model.params.Param``), plus any ``derive`` adds; the paper's nine, which
+share one compiled engine (``model.engine``), get every one of the nine's fields in one record.
+``CAPABILITIES`` says what the policy does beyond choosing, for the drivers and the app
+(``CAPABILITIES`` below).
 
 To add a policy, write one file with such a class and add one line to ``BUILTIN`` in
 ``agents/policies/__init__.py``; or call ``swarm_forage.agents.policies.register(MyPolicy)`` from
