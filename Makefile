@@ -4,6 +4,8 @@
 SHELL := /bin/bash
 VENV := .venv
 BIN := $(VENV)/bin
+# the package and what it needs to run (make reproduce, make app); then the tools to test it
+RUN_STAMP := $(VENV)/.installed-run
 STAMP := $(VENV)/.installed
 
 define find_python
@@ -32,7 +34,7 @@ help:
 	@echo "make bench       speed of the Mesa driver and the compiled kernel"
 	@echo "make lint        ruff check and ruff format --check"
 
-$(STAMP): pyproject.toml
+$(RUN_STAMP): pyproject.toml
 	@if [ -z "$(PYTHON)" ]; then \
 	  echo "error: swarm-forage needs Python 3.12 or newer (Mesa 3.5). Install one (e.g. 'pyenv install 3.13')" \
 	       "or point to it: make PYTHON=/path/to/python3.12 $(MAKECMDGOALS)" >&2; exit 2; fi
@@ -41,7 +43,13 @@ $(STAMP): pyproject.toml
 	@echo "using $(PYTHON) ($$($(PYTHON) --version))"
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	@# --no-compile: byte-compiling every installed module was most of the install here (89 s
+	@# in all with it, 35 s without); Python compiles the modules it imports as it first does
+	$(BIN)/python -m pip install --quiet --no-compile -e .
+	@touch $(RUN_STAMP)
+
+$(STAMP): $(RUN_STAMP)
+	$(BIN)/python -m pip install --quiet --no-compile -e '.[dev]'
 	@touch $(STAMP)
 
 venv: $(STAMP)
@@ -69,13 +77,13 @@ format: $(STAMP)
 	$(BIN)/ruff check --fix .
 	$(BIN)/ruff format .
 
-reproduce: $(STAMP)
+reproduce: $(RUN_STAMP)
 	$(BIN)/forage reproduce
 
-quick: $(STAMP)
+quick: $(RUN_STAMP)
 	$(BIN)/forage reproduce --quick
 
-app: $(STAMP)
+app: $(RUN_STAMP)
 	$(BIN)/forage app
 
 bench: $(STAMP)
