@@ -126,6 +126,54 @@ def _tolerate_unreadable_indexes() -> None:
 _tolerate_unreadable_indexes()
 
 
+class _NoCopies:
+    """Stands in for the ``copy`` module inside numba's inliner: ``deepcopy`` hands back its
+    argument."""
+
+    @staticmethod
+    def deepcopy(value: Any, memo: Any = None) -> Any:
+        return value
+
+
+def _inline_without_copies() -> None:
+    """Let numba inline a rule (``inline="always"``) without deep-copying its IR twice.
+
+    numba's ``InlineWorker.inline_function`` builds the callee's IR afresh from its bytecode
+    and hands it to ``inline_ir``, which deep-copies it twice: once to mutate (it is fresh
+    already) and once more to return an unmutated copy (the untyped inliner throws it away).
+    With the step inlined four to nine levels deep, those copies of ever larger IR were a
+    third of a first compile here. Within ``inline_function`` the only deep copies numba's
+    inliner makes are these, so there they hand back the IR itself; everywhere else, and in
+    a numba whose ``inline_function`` no longer builds the IR afresh, nothing changes.
+    """
+    from numba.core import inline_closurecall as inliner
+
+    worker = inliner.InlineWorker
+    original = worker.inline_function
+    if getattr(original, "_without_copies", False):
+        return
+    try:
+        fresh = "self.run_untyped_passes(function)" in inspect.getsource(original)
+        copies_here = inspect.getsource(inliner).count("copy.deepcopy(") == 1
+    except (OSError, TypeError):
+        return
+    if not (fresh and copies_here):
+        return
+
+    def inline_function(self: Any, *args: Any, **kwargs: Any) -> Any:
+        saved, inliner.copy = inliner.copy, _NoCopies
+        try:
+            return original(self, *args, **kwargs)
+        finally:
+            inliner.copy = saved
+
+    inline_function._without_copies = True  # type: ignore[attr-defined]
+    worker.inline_function = inline_function
+
+
+_inline_without_copies()
+
+
 def _source_file(fn: Callable) -> Path | None:
     target = getattr(fn, "py_func", fn)
     try:
