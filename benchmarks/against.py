@@ -7,15 +7,19 @@ each with an empty numba cache of its own, is asked in turn (ABAB...) for: each 
 compile (its kernel and the Mesa model's rules, first use); the kernel's robot-steps per second
 on the paper's set (40 runs x up to 30,000 steps, default scenario, seed 2013); and the Mesa
 driver's, DataCollector on (2 runs x up to 3,000 steps), best of ``--repeats``, so that both
-see the same machine load. The two trees must give the same runs, or the comparison means
-nothing. A benchmark, not a test.
+see the same machine load. The speeds are asked of ``--processes`` fresh pairs of workers (the
+caches warm by then) and each tree's is the median of its workers' bests: one process's
+compiled code can be a third slower than the next one's, by where it lands in memory. The
+two trees must give the same runs, or the comparison means nothing. A benchmark, not a test.
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -23,6 +27,10 @@ import textwrap
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+SPEEDS = {  # what the workers time: title, unit, its scale
+    "kernel": ("kernel robot-steps/s, paper's set", "M", 1e6),
+    "mesa": ("Mesa driver robot-steps/s, DataCollector on, 2 x 3000", "k", 1e3),
+}
 
 WORKER = textwrap.dedent(
     """
@@ -109,6 +117,9 @@ def main() -> None:
     parser.add_argument("revision", help="the git revision to compare against, e.g. e862f05")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--rounds", type=int, default=2, help="ABAB rounds per policy")
+    parser.add_argument(
+        "--processes", type=int, default=3, help="fresh workers a tree for the speeds"
+    )
     parser.add_argument("--policies", nargs="+", help="only these (default: the paper's nine)")
     parser.add_argument("--versus", help="measure this revision instead of this tree (bisecting)")
     args = parser.parse_args()
@@ -161,24 +172,36 @@ def main() -> None:
                 totals = [totals[0] + old, totals[1] + new]
                 print(f"| {policy} | {old:.1f} s | {new:.1f} s |", flush=True)
             print(f"| **all** | **{totals[0]:.0f} s** | **{totals[1]:.0f} s** |\n")
-            for what, title, unit, scale in (
-                ("kernel", "kernel robot-steps/s, paper's set", "M", 1e6),
-                ("mesa", "Mesa driver robot-steps/s, DataCollector on, 2 x 3000", "k", 1e3),
-            ):
-                print(f"{title}, best of {args.repeats} x {args.rounds}, interleaved")
+            # The speed of one process's compiled code varies by up to a third from process to
+            # process (where its code lands in memory), more than most changes: each tree's
+            # speed is the median over --processes fresh workers of each worker's best.
+            speeds = {key: ([], []) for key in itertools.product(SPEEDS, policies)}
+            for k in range(args.processes):
+                if k:
+                    for proc in (before, after):
+                        proc.stdin.close()
+                        proc.wait()
+                    before, after = worker(tree, caches[0]), worker(mine, caches[1])
+                for what, policy in speeds:
+                    old, new = measured(what, policy)
+                    speeds[what, policy][0].append(max(old))
+                    speeds[what, policy][1].append(max(new))
+            for what, (title, unit, scale) in SPEEDS.items():
+                print(
+                    f"{title}, best of {args.repeats} x {args.rounds} in each of "
+                    f"{args.processes} processes a tree, their median; interleaved"
+                )
                 print(f"| policy | {args.revision} | {label} | change |\n|---|---|---|---|")
                 changes = []
                 for policy in policies:
-                    old, new = measured(what, policy)
-                    change = max(new) / max(old) - 1
-                    changes.append(change)
+                    old, new = (statistics.median(v) for v in speeds[what, policy])
+                    changes.append(new / old - 1)
                     print(
-                        f"| {policy} | {max(old) / scale:.2f} {unit} | {max(new) / scale:.2f} "
-                        f"{unit} | {change:+.1%} |",
+                        f"| {policy} | {old / scale:.2f} {unit} | {new / scale:.2f} {unit} "
+                        f"| {changes[-1]:+.1%} |",
                         flush=True,
                     )
-                changes.sort()
-                print(f"| **median** | | | **{changes[len(changes) // 2]:+.1%}** |\n")
+                print(f"| **median** | | | **{statistics.median(changes):+.1%}** |\n")
             for proc in (before, after):
                 proc.stdin.close()
                 proc.wait()

@@ -384,7 +384,7 @@ class Engine:
 
 
 #: What ``SWARM_FORAGE_ENGINES`` may say: ``shared`` (the default) compiles the paper's nine as
-#: one engine, ``per-policy`` each on its own: about 12 s more compiling per policy, for a
+#: one engine, ``per-policy`` each on its own: about 10 s more compiling per policy, for a
 #: kernel up to a third faster on the cheapest policies (README, Speed). The results are the same.
 ENGINE_CHOICES = ("shared", "per-policy")
 
