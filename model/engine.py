@@ -12,7 +12,7 @@ and typing that inlined step is most of a first compile. So it is compiled once:
 drivers, and for all of the paper's nine policies together, whose rules sit behind tests of
 ``params.policy`` (``PaperParams``; a well-predicted branch a decision). A policy registered
 from your own code gets an engine of its own, the same templates bound to it alone. numba
-caches them on disk: the first compile takes most of a minute, later processes load it.
+caches them on disk: the first compile takes about half a minute, later processes load it.
 """
 
 from __future__ import annotations
@@ -385,7 +385,8 @@ class Engine:
 
 #: What ``SWARM_FORAGE_ENGINES`` may say: ``shared`` (the default) compiles the paper's nine as
 #: one engine, ``per-policy`` each on its own: about 10 s more compiling per policy, for a
-#: kernel up to a third faster on the cheapest policies (README, Speed). The results are the same.
+#: kernel a few per cent faster on the cheapest policies (README, Speed). The results are the
+#: same.
 ENGINE_CHOICES = ("shared", "per-policy")
 
 
