@@ -145,9 +145,8 @@ def warm_up(
 
     The paper's nine policies share one compiled engine (``model.engine``), so one compile
     serves all nine; a policy registered from your own code has its own, and so has each of
-    the nine with ``SWARM_FORAGE_ENGINES=per-policy``. With ``say``, each
-    compile gets a line on stderr (seconds, once), so that a progress bar started afterwards
-    times only the work.
+    the nine with ``SWARM_FORAGE_ENGINES=per-policy``. With ``say``, each compile gets a line
+    on stderr (seconds, once), so that a progress bar started afterwards times only the work.
     """
     from swarm_forage.model.engine import engine as compile_engine
     from swarm_forage.model.engine import shares_engine
