@@ -605,3 +605,14 @@ def test_the_paper_policies_not_cached_yet_compile_once_for_all_nine_and_say_so(
     protocol.warm_up(["greedy", "random", "greedy", "fifo-list"], say=True)
     (line,) = capsys.readouterr().err.splitlines()  # one engine, one compile, one line
     assert line.startswith("compiling the kernel code of the paper's nine policies, first use only")
+
+
+def test_default_workers_are_the_cpus_this_process_may_run_on(monkeypatch):
+    from swarm_forage.experiments import protocol
+
+    monkeypatch.setattr(protocol.os, "sched_getaffinity", lambda pid: {0}, raising=False)
+    assert protocol.default_workers() == 1
+    monkeypatch.setattr(protocol.os, "sched_getaffinity", lambda pid: {0, 2, 5}, raising=False)
+    assert protocol.default_workers() == 3
+    monkeypatch.delattr(protocol.os, "sched_getaffinity", raising=False)  # not on every OS
+    assert protocol.default_workers() == 1
