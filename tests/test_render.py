@@ -296,3 +296,16 @@ def test_writing_returns_the_x_just_after_the_text_even_where_it_is_clipped_away
     width = lettering.width("max Q", 11)
     for x, y in [(3, 2), (35, 2), (60, 2), (3, 30), (-100, 2)]:
         assert lettering.write(image, x, y, "max Q", size=11) == x + width
+
+
+def test_text_clipped_at_the_top_left_edge_shows_the_part_of_it_inside_the_image():
+    """lettering.write: text written partly off the image shows the rest of it, in place."""
+    whole = np.full((40, 80, 3), 255, np.uint8)
+    lettering.write(whole, 20, 10, "max Q", size=14)  # all of it inside
+    for dx, dy in [(-3, -2), (-5, 0), (0, -4)]:
+        clipped = np.full((40, 80, 3), 255, np.uint8)
+        lettering.write(clipped, dx, dy, "max Q", size=14)
+        # the image's (0, 0) is the text's (-dx, -dy): compare the two from there on
+        shown = clipped[: 40 - 10 + dy, : 80 - 20 + dx]
+        assert np.array_equal(shown, whole[10 - dy :, 20 - dx :]), (dx, dy)
+        assert (shown < 255).any()  # something of it is drawn
