@@ -356,9 +356,9 @@ PaperParams = namedtuple("PaperParams", _paper_fields())
 def pack_paper(scenario: Any, policy: type[Policy]) -> Any:
     """``scenario``'s parameters for the shared engine, running ``policy`` (a built-in one)."""
     values: dict[str, Any] = {}
-    for other in _PAPER:
+    # the running policy last: where two policies share a name, its value is the one kept
+    for other in (*(p for p in _PAPER if p is not policy), policy):
         values.update(other.pack(scenario)._asdict())
-    values.update(policy.pack(scenario)._asdict())  # a shared name: the running policy's value
     return PaperParams(
         policy=_PAPER.index(policy),
         senses="senses" in policy.CAPABILITIES,
