@@ -46,12 +46,19 @@ COMPILED = (
 _RULEBOOK = sorted({p for pattern in COMPILED for p in _PACKAGE.glob(pattern)})
 
 
+def digest_label(hexdigest: str) -> str:
+    """A digest as a label: "r" and 11 of its hex digits. The letter keeps it text wherever it
+    is read: a bare hex digest such as ``52547266e349`` is a number (inf) to pandas, R and a
+    spreadsheet, and the rulebook column of an export would lose it."""
+    return "r" + hexdigest[:11]
+
+
 def _digest_files(paths: list[Path]) -> str:
     h = hashlib.sha1()
     for path in paths:
         h.update(path.name.encode())
         h.update(path.read_bytes())
-    return h.hexdigest()[:12]
+    return digest_label(h.hexdigest())
 
 
 SOURCE_DIGEST = _digest_files(_RULEBOOK)
@@ -91,7 +98,7 @@ def _prune_stale_cache() -> None:
         folders = {f.parent for f in _CACHE_DIR.rglob("*.nbi")} if _CACHE_DIR.is_dir() else set()
     for folder in folders:
         for entry in folder.glob("*__*.nb[ci]"):
-            digests = re.findall(r"__([0-9a-f]{12})-", entry.name)
+            digests = re.findall(r"__(r[0-9a-f]{11}|[0-9a-f]{12})-", entry.name)
             if digests and digests[-1] != SOURCE_DIGEST:
                 entry.unlink(missing_ok=True)
 

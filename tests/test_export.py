@@ -9,6 +9,7 @@ per-set summary is computed here from the rows, not by the code that exports it.
 
 from __future__ import annotations
 
+import io
 import math
 from typing import Any
 
@@ -23,7 +24,7 @@ from swarm_forage.experiments.store import now
 from swarm_forage.experiments.sweeps import export_frame, open_store, task_info
 from swarm_forage.experiments.sweepspec import SpecError, SweepSpec, parse_spec
 from swarm_forage.experiments.tables import metric_columns, param_columns, run_columns, tidy_runs
-from swarm_forage.model.jit import SOURCE_DIGEST
+from swarm_forage.model.jit import SOURCE_DIGEST, digest_label
 from swarm_forage.model.metrics import METRICS, SET_METRICS
 from swarm_forage.model.scenario import PARAMETERS, ForagingScenario
 from tests.conftest import budget
@@ -179,3 +180,18 @@ def ci95(values: list[float]) -> float:
         return math.nan
     sd = float(np.std(values, ddof=1))
     return float(stats.t.ppf(0.975, len(values) - 1) * sd / math.sqrt(len(values)))
+
+
+@given(st.sampled_from("0123456789e"), st.text("0123456789", min_size=11, max_size=39))
+def test_a_rulebook_digest_is_text_to_a_csv_reader_even_when_its_hex_looks_like_a_number(
+    first: str, rest: str
+) -> None:
+    """The rulebook column of an export holds the digest of the compiled rules. A bare hex
+    digest of digits and an "e" (``52547266e349``) is a number to pandas (inf here) and to R or
+    a spreadsheet; the label keeps it the text it is, whatever the hash."""
+    hexdigest = (first + rest).ljust(40, "0")
+    label = digest_label(hexdigest)
+    read = pd.read_csv(io.StringIO(f"rulebook,n\n{label},1\n{label},2\n"))
+    assert read["rulebook"].tolist() == [label, label]
+    assert label[1:] == hexdigest[:11]  # the digest's own digits, a letter ahead
+    assert digest_label(SOURCE_DIGEST[1:]) == SOURCE_DIGEST  # this code's digest is one

@@ -267,6 +267,29 @@ def test_a_read_only_install_caches_compiled_code_per_user(wheel: Path, tmp_path
     assert not any(package.rglob("*.nbi")), "nothing may be written into the installed package"
 
 
+def test_cached_code_of_older_rulebooks_is_dropped_and_this_ones_kept(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Each cached compilation's name ends with the digest of the rules it was compiled from;
+    on import, those of other digests (bare hex ones from before digests were labels too) go."""
+    from swarm_forage.model import jit
+
+    folder = tmp_path / "numba" / "some_module"
+    folder.mkdir(parents=True)
+    ours = f"advance__metrics_0a1b2c3d4e_5f6a7b8c__{jit.SOURCE_DIGEST}-120.py313"
+    names = {
+        "ours": [f"{ours}.nbi", f"{ours}.1.nbc"],
+        "older": ["advance__r0123456789a-120.py313.nbi", "advance__52547266e349-120.py313.nbi"],
+        "undigested": ["helper-12.py313.nbi"],
+    }
+    for name in [n for group in names.values() for n in group]:
+        (folder / name).write_text("")
+    monkeypatch.setattr(jit, "_CACHE_DIR", tmp_path / "numba")
+    jit._prune_stale_cache()
+    left = sorted(p.name for p in folder.iterdir())
+    assert left == sorted(names["ours"] + names["undigested"])
+
+
 def test_a_users_own_model_and_agents_do_not_shadow_the_package(tmp_path: Path) -> None:
     (tmp_path / "model.py").write_text("raise ImportError('the user model was imported')\n")
     (tmp_path / "agents").mkdir()
