@@ -249,19 +249,6 @@ def test_reproduce_takes_runs_and_steps_as_its_presets_overrides(monkeypatch):
     assert seen["params"] == {"alpha": 0.2, "world": "calibrated"}
 
 
-def test_a_first_use_says_it_compiles_before_the_progress_bar_and_a_second_does_not(tmp_path):
-    # an empty numba cache of its own: what a fresh install sees
-    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
-    args = ["run", "--policy", "greedy", "--runs", "1", "--steps", "50", "--out", str(tmp_path)]
-    first = subprocess.run([*FORAGE, *args], capture_output=True, text=True, env=env, timeout=600)
-    assert first.returncode == 0, first.stderr
-    said = "compiling the kernel code of the paper's nine policies, first use only ..."
-    assert said in first.stderr
-    assert first.stderr.index(said) < first.stderr.index("greedy set")
-    again = subprocess.run([*FORAGE, *args], capture_output=True, text=True, env=env, timeout=600)
-    assert again.returncode == 0 and "compiling" not in again.stderr  # cached now
-
-
 def test_reproduce_prints_the_verdict_of_forage_score_under_its_table(tmp_path, capsys):
     from swarm_forage.experiments.score import beat_random_line, load_reference, score
 

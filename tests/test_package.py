@@ -17,6 +17,8 @@ import time
 import tomllib
 import urllib.request
 import zipfile
+from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
@@ -73,9 +75,51 @@ def fresh_venv(wheel: Path, root: Path) -> Path:
     return venv
 
 
+@dataclass
+class Install:
+    """A fresh install that its user cannot write into (as a system-wide one is), and what the
+    user's first command on it printed, and their second."""
+
+    venv: Path
+    package: Path
+    env: dict[str, str]  # the user's: a home of their own, with an empty cache
+    cache: Path  # where their compiled code goes
+    work: Path  # the empty folder they work in
+    first: subprocess.CompletedProcess
+    again: subprocess.CompletedProcess
+
+    def command(self, name: str, *args: str) -> list[str]:
+        """``name`` from the install's bin/, run as its user (root without its write override)."""
+        return [*without_write_override(), str(self.venv / "bin" / name), *args]
+
+
 @pytest.fixture(scope="module")
-def fresh(wheel: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return fresh_venv(wheel, tmp_path_factory.mktemp("fresh"))
+def fresh(wheel: Path, tmp_path_factory: pytest.TempPathFactory) -> Iterator[Install]:
+    """One fresh, read-only install for every test of it. Its first use compiles the kernel
+    code cold (the one cold compile in this file: it takes half a minute or more), and every
+    test reads what that first use did or starts from the cache it wrote."""
+    root = tmp_path_factory.mktemp("fresh")
+    venv = fresh_venv(wheel, root)
+    package = installed_package(venv)
+    folders = [package, *(p for p in package.rglob("*") if p.is_dir())]
+    for folder in folders:
+        folder.chmod(0o555)
+    home, work = root / "home", root / "empty"
+    home.mkdir()
+    work.mkdir()
+    env = {"PATH": os.environ["PATH"], "HOME": str(home), "XDG_CACHE_HOME": str(home / "cache")}
+    install = Install(
+        venv, package, env, home / "cache" / "swarm-forage" / "numba", work, *[None] * 2
+    )
+    args = ["run", "--policy", "greedy", "--runs", "2", "--steps", "300"]
+    try:
+        assert not install.cache.exists()
+        install.first = run(install.command("forage", *args), env=env, cwd=work)
+        install.again = run(install.command("forage", *args, "--out", "again"), env=env, cwd=work)
+        yield install
+    finally:
+        for folder in folders:
+            folder.chmod(0o755)
 
 
 def installed_package(venv: Path) -> Path:
@@ -175,31 +219,38 @@ def test_the_wheel_holds_one_top_level_package_with_its_data(wheel: Path) -> Non
         assert shipped in names, shipped
 
 
-def test_a_fresh_install_works_from_an_empty_folder(fresh: Path, tmp_path: Path) -> None:
-    forage = str(fresh / "bin" / "forage")
-    work = tmp_path / "empty"
-    work.mkdir()
-    run([forage, "run", "--policy", "greedy", "--runs", "2", "--steps", "300"], cwd=work)
+def test_a_first_use_says_it_compiles_before_the_progress_bar_and_a_second_does_not(
+    fresh: Install,
+) -> None:
+    said = "compiling the kernel code of the paper's nine policies, first use only ..."
+    assert said in fresh.first.stderr
+    assert fresh.first.stderr.index(said) < fresh.first.stderr.index("greedy set")
+    assert "compiling" not in fresh.again.stderr  # cached now
+
+
+def test_a_fresh_install_works_from_an_empty_folder(fresh: Install) -> None:
+    work = fresh.work
     assert (work / "results" / "run" / "runs.csv").is_file()
-    # the policies of the run above and of the sweep below: a fresh install compiles each
-    # policy once (minutes for all nine), and all nine compile in the other tests anyway
     policies = ["greedy", "epsilon-greedy", "fifo-list"]
-    run([forage, "reproduce", "--quick", "--workers", "2", "--policies", *policies], cwd=work)
+    reproduce = ["reproduce", "--quick", "--workers", "2", "--policies", *policies]
+    run(fresh.command("forage", *reproduce), env=fresh.env, cwd=work)
     for name in ("runs.csv", "table1.csv", "table1.md", "table1.png", "provenance.json"):
         assert (work / "results" / "reproduce" / name).is_file(), name
-    run([forage, "sweep", "tiny", "--workers", "1"], cwd=work)
-    export = run([forage, "export", str(work / "results" / "tiny")], cwd=work).stdout
-    assert len(export.strip().splitlines()) == 1 + 8 * 3  # header, 8 tasks of 3 runs
-    package = installed_package(fresh)
-    assert not (package / "results").exists() and not (package / "data" / "results").exists()
+    run(fresh.command("forage", "sweep", "tiny", "--workers", "1"), env=fresh.env, cwd=work)
+    export = fresh.command("forage", "export", str(work / "results" / "tiny"))
+    rows = run(export, env=fresh.env, cwd=work).stdout.strip().splitlines()
+    assert len(rows) == 1 + 8 * 3  # header, 8 tasks of 3 runs
+    assert not (fresh.package / "results").exists()
+    assert not (fresh.package / "data" / "results").exists()
 
 
-def test_a_fresh_install_serves_the_app(fresh: Path, tmp_path: Path) -> None:
+def test_a_fresh_install_serves_the_app(fresh: Install, tmp_path: Path) -> None:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     server = subprocess.Popen(
-        [str(fresh / "bin" / "forage"), "app", "--port", str(port), "--host", "127.0.0.1"],
+        fresh.command("forage", "app", "--port", str(port), "--host", "127.0.0.1"),
+        env=fresh.env,
         cwd=tmp_path,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
@@ -232,15 +283,9 @@ def without_write_override() -> list[str]:
     return [setpriv, "--bounding-set=-dac_override", "--inh-caps=-dac_override"]
 
 
-def test_a_read_only_install_caches_compiled_code_per_user(wheel: Path, tmp_path: Path) -> None:
-    venv = fresh_venv(wheel, tmp_path)
-    package = installed_package(venv)
-    folders = [package, *(p for p in package.rglob("*") if p.is_dir())]
-    for folder in folders:
-        folder.chmod(0o555)
-    home = tmp_path / "home"
-    home.mkdir()
-    env = {"PATH": os.environ["PATH"], "HOME": str(home), "XDG_CACHE_HOME": str(home / "cache")}
+def test_a_read_only_install_caches_compiled_code_per_user(fresh: Install) -> None:
+    # the user's first command (the fixture's) found their cache empty and compiled into it;
+    # a new process of theirs starts warm from it, and nothing is written into the package
     probe = (
         "from swarm_forage.model.kernel import KernelSet\n"
         "from swarm_forage.model.scenario import ForagingScenario\n"
@@ -251,20 +296,14 @@ def test_a_read_only_install_caches_compiled_code_per_user(wheel: Path, tmp_path
         "print(jit.cache_dir(), rows, sum(stats.cache_hits.values()),"
         " sum(stats.cache_misses.values()))\n"
     )
-    command = [*without_write_override(), str(venv / "bin" / "python"), "-c", probe]
-    try:
-        first = run(command, env=env, cwd="/").stdout.split()
-        second = run(command, env=env, cwd="/").stdout.split()
-    finally:
-        for folder in folders:
-            folder.chmod(0o755)
-    cache = home / "cache" / "swarm-forage" / "numba"
-    assert first[0] == str(cache) == second[0]
-    assert first[1] == second[1] == "2"
-    assert (first[2], first[3]) == ("0", "1")  # compiled, and written to the user's cache
-    assert (second[2], second[3]) == ("1", "0")  # the second process starts warm
-    assert any(cache.rglob("*.nbi"))
-    assert not any(package.rglob("*.nbi")), "nothing may be written into the installed package"
+    out = run(fresh.command("python", "-c", probe), env=fresh.env, cwd="/").stdout.split()
+    assert out[0] == str(fresh.cache)
+    assert out[1] == "2"
+    assert (out[2], out[3]) == ("1", "0")  # loaded from the user's cache, not compiled
+    assert any(fresh.cache.rglob("*.nbi"))
+    assert not any(fresh.package.rglob("*.nbi")), (
+        "nothing may be written into the installed package"
+    )
 
 
 def test_cached_code_of_older_rulebooks_is_dropped_and_this_ones_kept(
