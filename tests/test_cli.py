@@ -152,32 +152,23 @@ def test_bad_input_gets_one_line_and_exit_code_2(args, message, tmp_path, capsys
     assert not (tmp_path / "x" / "runs.csv").exists()
 
 
-def test_unwritable_out_is_refused_before_any_work(tmp_path):
+def test_unwritable_out_is_refused_before_any_work(tmp_path, capsys):
     blocker = tmp_path / "file"
     blocker.write_text("not a folder")
-    result = subprocess.run(
-        [*FORAGE, "run", "--runs", "1", "--steps", "10", "--out", str(blocker)],
-        capture_output=True,
-        text=True,
-        check=False,
+    assert main(["run", "--runs", "1", "--steps", "10", "--out", str(blocker)]) == 2
+    assert (
+        capsys.readouterr().err.strip()
+        == f"forage run: error: --out {blocker} is a file, not a folder"
     )
-    assert result.returncode == 2
-    assert result.stderr.strip() == f"forage run: error: --out {blocker} is a file, not a folder"
     if os.geteuid() != 0:  # root can write anywhere; a read-only folder only stops others
         locked = tmp_path / "locked"
         locked.mkdir(mode=0o500)
-        result = subprocess.run(
-            [*FORAGE, "run", "--out", str(locked / "sub")],
-            capture_output=True,
-            text=True,
-            check=False,
-        )
-        assert result.returncode == 2 and "cannot write" in result.stderr
-    result = subprocess.run(
-        [*FORAGE, "run", "--out", "/proc/forage"], capture_output=True, text=True, check=False
-    )
-    assert result.returncode == 2 and "Traceback" not in result.stderr
-    assert result.stderr.startswith("forage run: error: cannot write to --out /proc/forage")
+        assert main(["run", "--out", str(locked / "sub")]) == 2
+        assert "cannot write" in capsys.readouterr().err
+    assert main(["run", "--out", "/proc/forage"]) == 2  # an exception would fail the test here
+    err = capsys.readouterr().err
+    assert err.startswith("forage run: error: cannot write to --out /proc/forage")
+    assert len(err.strip().splitlines()) == 1
 
 
 def test_module_entry_point_exists():
