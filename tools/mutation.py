@@ -22,15 +22,26 @@ that passed on the same sources, tests and map in an earlier session of the same
 (``durations.json``, updated by every run with the latest time of each test that passed); a
 mutant's run then takes first its group's test files that import the mutated module, then the
 others, each in the map's order, and within a file its tests fastest first, stopping at the
-first failure (``-x``): a killed mutant costs about its quickest failing test, a survivor its
-whole group. Each mutant's run is timed in ``mutants.log``. A mutant that changes only
+first failure (``-x``): a killed mutant costs about its quickest failing test, a survivor all
+the tests it runs. Each mutant's run is timed in ``mutants.log``. A mutant that changes only
 annotations of a module that defers them (``from __future__ import annotations``: nothing here
 evaluates them) is equivalent by construction, and reported as such without a test run.
+
+Who runs what: the baseline records, with sys.monitoring, which of its tests run each line of
+the package (``covers-<group>.json``; a fixture's lines count for every test that uses it).
+A mutant then runs only the tests that run a line it changed, and the tests that start other
+processes (whose lines are not seen); none of either, and it survives without a test run. It
+runs its whole group where the record cannot say: a line run at import or outside any
+function, in a cached function, or in a function no test was seen to run as Python (compiled
+code, another process). What the record still misses: state one test leaves for another in a
+cache of the package's own (a module-level dict), where only the first test to fill it is on
+record.
 """
 
 from __future__ import annotations
 
 import ast
+import difflib
 import fnmatch
 import hashlib
 import json
@@ -44,6 +55,8 @@ import sys
 import time
 import tomllib
 from pathlib import Path
+
+import pytest
 
 HERE = Path.cwd()
 CONFIG = HERE / "mutation.toml"
@@ -115,9 +128,130 @@ def pytest_runtest_logreport(report) -> None:
 
 def pytest_sessionfinish(session, exitstatus) -> None:
     """Keep the latest durations: the baseline's first ones may include compiling."""
+    if os.environ.get("MUTATION_RECORD"):
+        _save_record()
     took = json.loads(DURATIONS.read_text()) if DURATIONS.exists() else {}
     took.update({k: v for k, v in _took.items() if not math.isnan(v)})
     DURATIONS.write_text(json.dumps(took, indent=0, sort_keys=True))
+
+
+# --- who runs what (-p mutation with MUTATION_RECORD=FILE, in the baseline) ------------------
+# Each test's lines of the package are recorded with sys.monitoring: a LINE event per line and
+# test (DISABLE after the first, restart_events at each test), so recording costs little. A
+# fixture's lines count for every test that uses the fixture (a module's fixture runs once for
+# all of them); what runs before the first test (imports, module-level code) is "import".
+
+_record: dict = {"import": set(), "tests": {}, "fixtures": {}, "spawns": set()}
+_bucket: list[set] = []  # the innermost recording: the fixture being set up, or the test
+_test: list[str] = []  # the running test's node id
+
+
+def _on_line(code, line: int):
+    if code.co_filename.startswith(_OURS):
+        _bucket[-1].add((code.co_filename[len(_ROOT) :], line))
+    return sys.monitoring.DISABLE
+
+
+def _spawning(original):
+    def spawn(*args, **kwargs):  # code run in another process is not seen: note who starts one
+        if _test:
+            _record["spawns"].add(_test[-1])
+        return original(*args, **kwargs)
+
+    return spawn
+
+
+_ROOT = str(HERE) + os.sep
+_OURS = str(HERE / "swarm_forage") + os.sep
+
+
+def pytest_configure(config) -> None:
+    if not os.environ.get("MUTATION_RECORD"):
+        return
+    import multiprocessing.process
+
+    tool = sys.monitoring.COVERAGE_ID
+    sys.monitoring.use_tool_id(tool, "forage-mutation")
+    sys.monitoring.register_callback(tool, sys.monitoring.events.LINE, _on_line)
+    sys.monitoring.set_events(tool, sys.monitoring.events.LINE)
+    _bucket.append(_record["import"])
+    subprocess.Popen.__init__ = _spawning(subprocess.Popen.__init__)
+    start = multiprocessing.process.BaseProcess.start
+    multiprocessing.process.BaseProcess.start = _spawning(start)
+
+
+def pytest_collection_finish(session) -> None:
+    """Import every module of the package now, so that no module-level line runs in a test."""
+    if not os.environ.get("MUTATION_RECORD"):
+        return
+    import importlib
+
+    for path in _sources():
+        if path.name != "__main__.py":
+            dotted = ".".join(path.relative_to(HERE).with_suffix("").parts)
+            importlib.import_module(dotted.removesuffix(".__init__"))
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    if not os.environ.get("MUTATION_RECORD"):
+        return (yield)
+    lines: set = set()
+    _bucket.append(lines)
+    _test.append(item.nodeid)
+    sys.monitoring.restart_events()
+    try:
+        return (yield)
+    finally:
+        _bucket.pop()
+        _test.pop()
+        _record["tests"][item.nodeid] = {"lines": lines, "fixtures": set(item.fixturenames)}
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_fixture_setup(fixturedef, request):
+    """A fixture's lines are recorded apart: they count for every test that uses it."""
+    if not os.environ.get("MUTATION_RECORD"):
+        return (yield)
+    lines = _record["fixtures"].setdefault(f"{fixturedef.baseid}::{fixturedef.argname}", set())
+    _bucket.append(lines)
+    sys.monitoring.restart_events()
+    try:
+        return (yield)
+    finally:
+        _bucket.pop()
+        sys.monitoring.restart_events()  # the test sees again what the fixture ran
+
+
+def _save_record() -> None:
+    """Write, per source line, the tests that run it: {"import": {file: [line]}, "lines": {file:
+    {line: [test]}}, "spawns": [test]}; a fixture's lines go to every test that uses it."""
+    users: dict[str, set] = {}
+    for test, seen in _record["tests"].items():
+        for key in _record["fixtures"]:
+            base, name = key.rsplit("::", 1)
+            if name in seen["fixtures"] and test.startswith(base):
+                users.setdefault(key, set()).add(test)
+    lines: dict[str, dict[int, set]] = {}
+    for test, seen in _record["tests"].items():
+        for file, line in seen["lines"]:
+            lines.setdefault(file, {}).setdefault(line, set()).add(test)
+    for key, ran in _record["fixtures"].items():
+        for file, line in ran:
+            lines.setdefault(file, {}).setdefault(line, set()).update(users.get(key, ()))
+    imported: dict[str, list[int]] = {}
+    for file, line in _record["import"]:
+        imported.setdefault(file, []).append(line)
+    out = {
+        "import": {f: sorted(v) for f, v in imported.items()},
+        "lines": {f: {str(k): sorted(v) for k, v in by.items()} for f, by in lines.items()},
+        "spawns": sorted(_record["spawns"]),
+    }
+    Path(os.environ["MUTATION_RECORD"]).write_text(json.dumps(out))
+    tool = sys.monitoring.COVERAGE_ID  # recorded: stop before the interpreter's shutdown
+    sys.monitoring.set_events(tool, 0)
+    sys.monitoring.register_callback(tool, sys.monitoring.events.LINE, None)
+    sys.monitoring.free_tool_id(tool)
 
 
 def _test_files(group: dict) -> list[Path]:
@@ -187,6 +321,74 @@ def only_annotations(name: str) -> bool:
     return deferred and _without_annotations(before) == _without_annotations(after)
 
 
+def changed_lines(before: str, after: str) -> set[int]:
+    """The lines of ``before`` (1-based) that the mutant changed."""
+    matcher = difflib.SequenceMatcher(a=before.splitlines(), b=after.splitlines(), autojunk=False)
+    lines: set[int] = set()
+    for tag, i1, i2, _, _ in matcher.get_opcodes():
+        if tag != "equal":  # an insertion sits between lines i1 and i1 + 1
+            lines.update(range(i1 + 1, i2 + 1) if i2 > i1 else (i1, i1 + 1))
+    return lines
+
+
+def _locate(tree: ast.Module, line: int) -> tuple[ast.stmt | None, list[ast.AST]]:
+    """The innermost statement that holds ``line``, and the functions whose bodies hold it."""
+    stmt, functions, node = None, [], tree
+    while True:
+        for child in ast.iter_child_nodes(node):
+            if getattr(child, "lineno", line + 1) <= line <= getattr(child, "end_lineno", 0):
+                break
+        else:
+            return stmt, functions
+        if isinstance(child, ast.stmt):
+            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef) and child in node.body:
+                functions.append(node)
+            stmt = child
+        node = child
+
+
+def _header(stmt: ast.stmt) -> range:
+    """The lines that run when ``stmt`` does: a compound statement's up to its body."""
+    body = getattr(stmt, "body", None)
+    if isinstance(body, list) and body and isinstance(body[0], ast.stmt):
+        return range(stmt.lineno, max(stmt.lineno, body[0].lineno - 1) + 1)
+    return range(stmt.lineno, stmt.end_lineno + 1)
+
+
+CACHED = {"cache", "lru_cache", "cached_property"}
+
+
+def covering_tests(name: str, lines: set[int], record: dict) -> tuple[list[str] | None, str]:
+    """The tests that run a mutated line of ``name``, from the baseline's record, and why; None
+    (run the whole group) where the record cannot say: a line that runs at import or outside
+    any function, in a cached function (its first caller's record would stand for all), or in a
+    function no test was seen to run as Python (compiled, or run in another process only)."""
+    tree = ast.parse((HERE / "pristine" / name).read_text(encoding="utf-8"))
+    ran = record["lines"].get(name, {})
+    imported = set(record["import"].get(name, []))
+    tests: set[str] = set()
+    for line in sorted(lines):
+        stmt, functions = _locate(tree, line)
+        if stmt is None or not functions:
+            return None, f"line {line} runs at import"
+        decorators = {
+            ast.unparse(d).split("(")[0].rsplit(".", 1)[-1]
+            for f in functions
+            for d in f.decorator_list
+        }
+        if decorators & CACHED:
+            return None, f"line {line} is in a cached function"
+        body = range(functions[-1].body[0].lineno, functions[-1].end_lineno + 1)
+        if not any(str(k) in ran or k in imported for k in body):
+            return None, f"line {line}: no test was seen to run {functions[-1].name}"
+        header = _header(stmt)
+        if any(k in imported for k in header):
+            return None, f"line {line} runs at import"
+        tests.update(t for k in header for t in ran.get(str(k), ()))
+    tests.update(record["spawns"])  # what their other processes run is not seen
+    return sorted(tests), f"{len(tests)} tests run the mutated lines {sorted(lines)}"
+
+
 def test() -> int:
     """Run the mapped tests of the one module that differs from its pristine copy."""
     pristine = json.loads(PRISTINE.read_text())
@@ -205,11 +407,31 @@ def test() -> int:
         return 0
     group = group_of(mutated[0])
     start = time.monotonic()
-    code = subprocess.call([*PYTEST, *likeliest_first(mutated[0], group)], env=_env(group))
+    args, why = selected(mutated[0], group)
+    print(f"tests: {why}", flush=True)
+    code = subprocess.call([*PYTEST, *args], env=_env(group)) if args else 0
     with open(HERE / "mutants.log", "a") as log:
         took = time.monotonic() - start
-        print(f"{mutated[0]}\t{group['name']}\t{took:.1f}\t{code}", file=log)
+        print(f"{mutated[0]}\t{group['name']}\t{took:.1f}\t{code}\t{why}", file=log)
     return code
+
+
+def selected(name: str, group: dict) -> tuple[list[str], str]:
+    """The tests a mutant of ``name`` runs, likeliest first, and why those: the group's tests
+    that run a mutated line (the baseline's record), or all of them where the record cannot
+    say. No test at all where none of the group runs the mutated lines: it survives."""
+    everything = likeliest_first(name, group)
+    record = HERE / f"covers-{group['name']}.json"
+    if not record.exists():
+        return everything, "the whole group (no record of who runs what)"
+    before = (HERE / "pristine" / name).read_text(encoding="utf-8")
+    lines = changed_lines(before, (HERE / name).read_text(encoding="utf-8"))
+    tests, why = covering_tests(name, lines, json.loads(record.read_text()))
+    if tests is None:
+        return everything, f"the whole group: {why}"
+    files = [f for f in everything if f.endswith(".py")]
+    rank = {f: k for k, f in enumerate(files)}
+    return sorted(tests, key=lambda t: rank.get(t.split("::")[0], len(files))), why
 
 
 def baseline() -> int:
@@ -228,13 +450,14 @@ def baseline() -> int:
         if group["name"] not in needed:
             continue
         name, fingerprint = group["name"], _fingerprint(group)
-        if passed.get(name) == fingerprint:
+        if passed.get(name) == fingerprint and (HERE / f"covers-{name}.json").exists():
             print(f"baseline: {name}: passed already on these sources and tests", flush=True)
             continue
         print(f"baseline: {name}: {' '.join(group['tests'])}", flush=True)
         start = time.monotonic()
         tests = [*PYTEST, "--durations=5", *group["tests"]]
-        if subprocess.call(tests, env=_env(group)):
+        record = HERE / f"covers-{name}.json"  # who runs what: each mutant's tests
+        if subprocess.call(tests, env={**_env(group), "MUTATION_RECORD": str(record)}):
             print(f"error: the unmutated tests of {name} fail", file=sys.stderr)
             return 2
         print(f"baseline: {name}: {time.monotonic() - start:.0f} s", flush=True)

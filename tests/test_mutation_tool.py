@@ -1,0 +1,184 @@
+"""tools/mutation.py's record of who runs what, and the tests it picks for a mutant from it.
+
+A mutant runs only the tests that run a line it changed: a test the record leaves out that
+would have killed it makes a survivor of a killed mutant. So the record is checked on a small
+package of its own, run by pytest with the tool's plugin as the baseline runs it: each test's
+lines, a module fixture's lines for every test that uses it, module-level code as import, and
+the tests that start another process.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+TOOL = Path(__file__).resolve().parent.parent / "tools" / "mutation.py"
+
+MODULE = """\
+import functools
+import subprocess
+import sys
+
+LIMIT = 3
+
+
+def double(x):
+    if x > LIMIT:
+        return 2 * x
+    return x
+
+
+def prepared():
+    return [double(k) for k in range(2)]
+
+
+@functools.cache
+def table():
+    return double(10)
+
+
+def spawn():
+    subprocess.run([sys.executable, "-c", "pass"], check=True)
+
+
+def sign(x):
+    if x < 0:
+        return -1
+    return 1
+
+
+def unused():
+    return 1
+"""
+
+TESTS = """\
+import pytest
+
+from swarm_forage import mini
+
+
+@pytest.fixture(scope="module")
+def ready():
+    return mini.prepared()
+
+
+def test_small():
+    assert mini.double(1) == 1
+    assert mini.sign(1) == 1
+
+
+def test_large():
+    assert mini.double(5) == 10
+
+
+def test_ready_one(ready):
+    assert ready == [0, 1]
+
+
+def test_ready_two(ready):
+    assert len(ready) == 2
+
+
+def test_spawns():
+    mini.spawn()
+"""
+
+
+def load_tool(where: Path):
+    spec = importlib.util.spec_from_file_location("mutation_tool", TOOL)
+    module = importlib.util.module_from_spec(spec)
+    cwd = Path.cwd()
+    os.chdir(where)  # the tool's paths are its work folder's
+    try:
+        spec.loader.exec_module(module)
+    finally:
+        os.chdir(cwd)
+    return module
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
+    work = tmp_path_factory.mktemp("mutation")
+    (work / "swarm_forage").mkdir()
+    (work / "swarm_forage" / "__init__.py").write_text("")
+    (work / "swarm_forage" / "mini.py").write_text(MODULE)
+    (work / "tests").mkdir()
+    (work / "tests" / "test_mini.py").write_text(TESTS)
+    shutil.copy(TOOL, work / "mutation.py")
+    record = work / "covers.json"
+    env = {**os.environ, "PYTHONPATH": str(work), "MUTATION_RECORD": str(record)}
+    command = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-p", "mutation"]
+    result = subprocess.run(
+        [*command, "tests/test_mini.py"], cwd=work, env=env, capture_output=True, text=True
+    )
+    assert result.returncode == 0, result.stdout + result.stderr
+    shutil.copytree(work / "swarm_forage", work / "pristine" / "swarm_forage")
+    return work, json.loads(record.read_text())
+
+
+def line_of(text: str) -> int:
+    return MODULE.splitlines().index(text) + 1
+
+
+def runners_of(record: dict, text: str) -> set[str]:
+    return {t.split("::")[1] for t in record["lines"]["swarm_forage/mini.py"][str(line_of(text))]}
+
+
+def test_each_line_is_recorded_with_the_tests_that_run_it(recorded) -> None:
+    _, record = recorded
+    assert runners_of(record, "        return 2 * x") == {"test_large"}
+    assert runners_of(record, "    return x") == {"test_small", "test_ready_one", "test_ready_two"}
+    # a module fixture runs once, in the first test that uses it, for every test that uses it
+    assert runners_of(record, "    return [double(k) for k in range(2)]") == {
+        "test_ready_one",
+        "test_ready_two",
+    }
+    assert record["spawns"] == ["tests/test_mini.py::test_spawns"]
+    assert line_of("LIMIT = 3") in record["import"]["swarm_forage/mini.py"]
+    assert str(line_of("LIMIT = 3")) not in record["lines"]["swarm_forage/mini.py"]
+
+
+def test_a_mutant_runs_the_tests_of_its_lines_or_its_whole_group_where_the_record_cannot_say(
+    recorded,
+) -> None:
+    work, record = recorded
+    tool = load_tool(work)
+    name = "swarm_forage/mini.py"
+
+    def picked(old: str, new: str) -> list[str] | None:
+        mutant = MODULE.replace(old, new, 1)
+        assert mutant != MODULE
+        lines = tool.changed_lines(MODULE, mutant)
+        tests, why = tool.covering_tests(name, lines, record)
+        assert why
+        return None if tests is None else sorted(t.split("::")[1] for t in tests)
+
+    # the tests that run the changed statement, and the one that starts a process
+    assert picked("return 2 * x", "return 3 * x") == ["test_large", "test_spawns"]
+    assert picked("if x > LIMIT:", "if x >= LIMIT:") == [
+        "test_large",
+        "test_ready_one",
+        "test_ready_two",
+        "test_small",
+        "test_spawns",
+    ]
+    # the record cannot say: module-level code, a cached function, a function nobody ran
+    assert picked("LIMIT = 3", "LIMIT = 4") is None
+    assert picked("return double(10)", "return double(11)") is None
+    assert picked("    return 1\n\n\ndef unused", "    return 2\n\n\ndef unused") == [
+        "test_small",
+        "test_spawns",
+    ]
+    assert picked("def unused():\n    return 1", "def unused():\n    return 2") is None
+    # a line no test runs, in a function some test does: only a process started may run it
+    assert picked("return -1", "return 0") == ["test_spawns"]
+    record = {**record, "spawns": []}  # and where no test starts one
+    assert picked("return -1", "return 0") == []  # it survives without a test run
+    assert picked("return 2 * x", "return 3 * x") == ["test_large"]
