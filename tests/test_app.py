@@ -105,7 +105,11 @@ def test_play_runs_until_paused_and_reports_its_speed(app: Rendered) -> None:
     app.button("▶").click()
     wait_for(lambda: app.model.value.set_step >= 30)
     app.button("❚❚").click()
-    step = app.model.value.set_step
+    clicked = app.model.value.set_step
+    time.sleep(0.3)  # the frame the click found under way, if any, ends
+    with app.model.value.lock:  # which a frame's steps hold
+        step = app.model.value.set_step
+    assert step <= clicked + 2  # no more than that frame's two steps
     time.sleep(0.3)
     assert app.model.value.set_step == step  # paused
     assert "frames/s" in app.frame.speed_text and "per frame: model" in app.frame.speed_text
