@@ -487,3 +487,78 @@ def test_the_sliders_span_what_the_declarations_allow(app: Rendered) -> None:
         else:  # a declared bound is the slider's, an open one a step inside
             assert high == param.high or (param.high_open and high < param.high)
     assert slider_range("alpha") == (0.01, 1.0) and slider_range("gamma") == (0.0, 0.99)
+
+
+def run_chart_panels(svg: str) -> list[str]:
+    import re
+
+    return re.findall(r'<g transform="translate\(0,\d+\)">(.*?)</g>', svg)
+
+
+def test_the_run_chart_spans_step_0_to_the_latest_step_and_10_steps_at_least() -> None:
+    """charts.run_chart: each panel's x axis runs from step 0 to the run's latest step (so the
+    line ends at the right edge), and over 10 steps while the run is younger (its first steps
+    do not fill the width); the axis is labelled with both ends."""
+    import re
+
+    width = 420
+    x0, x1 = charts.LEFT, width - charts.RIGHT
+    names = charts.within_run()
+    for last, end in ((250, 250), (40, 40), (4, 10), (0, 10)):
+        steps = np.arange(0, last + 1, dtype=float)
+        svg = charts.run_chart(steps, {n: np.ones_like(steps) for n in names}, 1, width=width)
+        panels = run_chart_panels(svg)
+        assert len(panels) == len(names)
+        for group in panels:
+            assert f'<text x="{x0}" y="' in group and f">{end}</text>" in group, (last, group)
+            (points,) = re.findall(r'<polyline points="([^"]*)"', group)
+            xs = [int(p.split(",")[0]) for p in points.split()]
+            assert xs[0] == x0  # step 0 at the left edge
+            assert xs[-1] == round(x0 + last / end * (x1 - x0)), (last, xs)
+    empty = charts.run_chart(np.array([]), {n: np.array([]) for n in names}, 1, width=width)
+    assert all(">10</text>" in g and "<polyline" not in g for g in run_chart_panels(empty))
+
+
+def test_the_run_charts_fractions_read_as_percentages_and_counts_as_numbers() -> None:
+    """charts.run_chart: a metric that is a fraction (exploration) has its axis in percent,
+    a count (pucks, collisions) in plain numbers, each panel its own metric's."""
+    import re
+
+    from swarm_forage.model.metrics import get_metric
+
+    names = charts.within_run()
+    steps = np.arange(0, 101, dtype=float)
+    series = {n: np.full_like(steps, 0.5 if get_metric(n).fraction else 7.0) for n in names}
+    panels = run_chart_panels(charts.run_chart(steps, series, 1))
+    kinds = {get_metric(n).fraction for n in names}
+    assert kinds == {True, False}  # both kinds are shown
+    for name, group in zip(names, panels, strict=True):
+        labels = re.findall(r'text-anchor="end">([^<]*)</text>', group)[:3]  # 0, half, top
+        assert all(label.endswith("%") for label in labels) == get_metric(name).fraction, labels
+        assert not any(label.endswith("%") for label in labels) or get_metric(name).fraction
+
+
+def test_the_learning_chart_is_drawn_again_only_when_a_run_ends_or_the_model_changes(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Painter: the learning chart changes only when a run ends, so a frame reuses the last
+    one drawn until then (for that model); another model gets its own."""
+    drawn = []
+    learning_chart = charts.learning_chart
+
+    def counted(table, runs, *args, **kwargs):
+        drawn.append(len(table["run"]))
+        return learning_chart(table, runs, *args, **kwargs)
+
+    monkeypatch.setattr(charts, "learning_chart", counted)
+    painter, model = Painter(), AppModel(SMALL)
+    first = painter._learning_chart(model)
+    model.advance(10)
+    assert painter._learning_chart(model) == first and drawn == [0]  # no run ended
+    model.advance(SMALL["steps_per_run"])  # the first run ends
+    assert painter._learning_chart(model) != first and drawn == [0, 1]
+    assert painter._learning_chart(model) and drawn == [0, 1]
+    other = AppModel(SMALL)  # as many runs done as the first: drawn for it all the same
+    other.advance(SMALL["steps_per_run"])
+    painter._learning_chart(other)
+    assert drawn == [0, 1, 1]
