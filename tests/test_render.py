@@ -258,6 +258,38 @@ def test_a_colour_bars_end_values_are_written_under_its_ends():
     ).all()
 
 
+def test_a_discrete_colour_bar_writes_each_count_under_its_own_swatch():
+    """picture.colour_bar, discrete: one swatch per count, and under each its count, written
+    from 2 px inside the swatch's left edge and within it."""
+    obstacle, home = small_world()
+    r = Renderer(obstacle, home, cell=8)
+    width = 300
+    counts = Overlay(np.full((6, 4), np.nan), 0.0, 4.0, colours=REDS, discrete=True, label="n")
+    bar = picture.colour_bar(r, counts, width=width)
+    coloured = (bar[22] != picture.PAPER).any(axis=1)  # the swatches' row
+    edges = np.flatnonzero(np.diff(np.r_[False, coloured, False].astype(np.int8)))
+    swatches = list(zip(edges[::2], edges[1::2], strict=True))  # [start, stop) of each
+    assert len(swatches) == 5
+    below = (bar[28:] < 200).any(axis=(0, 2))  # columns with ink under the bar
+    for count, (start, stop) in enumerate(swatches):
+        ink = np.flatnonzero(below[start:stop])
+        assert len(ink) and ink.min() >= 2, (count, start, stop)  # 2 px in, at the most
+        label = bar[28:, start + 2 : start + 2 + lettering.width(str(count), 11)]
+        expected = picture.paper(*label.shape[:2])
+        lettering.write(expected, 0, 0, str(count), picture.INK, 11)
+        assert np.array_equal(label, expected), count  # its own count, in place
+    assert not below[: swatches[0][0]].any()  # nothing written left of the first swatch
+
+
+def test_text_is_written_in_ink_as_wide_as_width_says_by_default():
+    """lettering.write and lettering.width agree on the size they take when none is given,
+    and text is ink unless a colour is."""
+    image = picture.paper(20, 80)
+    assert lettering.write(image, 3, 2, "max Q") == 3 + lettering.width("max Q")
+    darkest = image.reshape(-1, 3)[image.sum(axis=2).argmin()]
+    assert tuple(darkest) == picture.INK
+
+
 def test_the_legends_swatches_are_round_dots_in_each_colour():
     """picture's colour key: for each mode and for the puck, a round dot of its colour in a
     dark rim (the same mirrored left-right and up-down, as tall as wide)."""
