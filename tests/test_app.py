@@ -510,7 +510,10 @@ def test_the_run_chart_spans_step_0_to_the_latest_step_and_10_steps_at_least() -
         panels = run_chart_panels(svg)
         assert len(panels) == len(names)
         for group in panels:
-            assert f'<text x="{x0}" y="' in group and f">{end}</text>" in group, (last, group)
+            (low,) = re.findall(rf'<text x="{x0}" y="([\d.]+)">0</text>', group)
+            (high,) = re.findall(rf'<text x="{x1}" y="([\d.]+)" text-anchor="end">{end}<', group)
+            rows = [float(y) for y in re.findall(r'<line x1="\d+" x2="\d+" y1="([\d.]+)"', group)]
+            assert float(low) == float(high) > max(rows), group  # on one line, under the plot
             (points,) = re.findall(r'<polyline points="([^"]*)"', group)
             xs = [int(p.split(",")[0]) for p in points.split()]
             assert xs[0] == x0  # step 0 at the left edge
@@ -562,3 +565,24 @@ def test_the_learning_chart_is_drawn_again_only_when_a_run_ends_or_the_model_cha
     other.advance(SMALL["steps_per_run"])
     painter._learning_chart(other)
     assert drawn == [0, 1, 1]
+
+
+def test_the_card_lists_the_runs_last_events_each_once_oldest_first() -> None:
+    """AppModel.events: after any round, the last ``LAST_EVENTS`` events of the run under way,
+    as the model's own event log has them: each once, oldest first, none of an earlier run."""
+    from swarm_forage.visualization.session import LAST_EVENTS, build_scenario, defaults
+
+    app = AppModel(SMALL)
+    logged = ForagingModel(
+        build_scenario({**defaults(), **SMALL}), collect_steps=False, events=True
+    )
+    seen = 0
+    for _ in range(2 * SMALL["steps_per_run"]):
+        app.step()
+        logged.step()
+        log = logged.events_frame()
+        mine = log[log["run"] == app.run].tail(LAST_EVENTS)
+        shown = [(e.run, e.step, e.robot, e.kind, e.x, e.z) for e in app.events]
+        assert shown == list(mine.itertuples(index=False, name=None))
+        seen = max(seen, len(mine))
+    assert seen == LAST_EVENTS  # the list filled up, and events went on coming after
