@@ -413,6 +413,37 @@ def test_the_learning_charts_panels_tile_it_two_a_row() -> None:
     assert all(x + each_w <= width and y + each_h <= height for x, y in places)
 
 
+@pytest.mark.parametrize("panels", range(1, 9))
+def test_the_learning_charts_rows_share_the_height_whatever_the_number_of_panels(
+    panels: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """charts.learning_chart with as many Table I metrics as declared (a new metric gets a
+    panel): two panels a row, left then right, as many rows as that takes, sharing the height
+    under the heading, each panel as tall as a row and all inside the chart."""
+    import re
+
+    from swarm_forage.model.metrics import METRICS
+
+    others = [m.name for m in METRICS if m.name != "steps"][: panels - 1]
+    monkeypatch.setattr(charts, "table_metrics", lambda: tuple(others))
+    width, height, head = 420, 340, 22
+    table = {name: [1, 2, 3] for name in ("run", "steps", *others)}
+    svg = charts.learning_chart(table, runs=10, width=width, height=height)
+    groups = re.findall(r'<g transform="translate\((\d+),(\d+)\)">(.*?)</g>', svg)
+    assert len(groups) == panels
+    tall = {
+        float(re.findall(r'<line [^>]*y1="([\d.]+)"', g)[0]) + charts.BOTTOM for *_, g in groups
+    }
+    (each,) = tall  # the zero line's place: every panel is as tall as the others
+    tops = sorted({int(y) for _, y, _ in groups})
+    rows = len(tops)
+    assert rows == (panels + 1) // 2  # two a row
+    assert tops == [head + r * each for r in range(rows)]  # row under row, from the heading
+    assert height - head - rows < rows * each <= height - head  # sharing the height, inside
+    for k, (x, y, _) in enumerate(groups):
+        assert (int(x), int(y)) == (k % 2 * (width // 2), tops[k // 2])
+
+
 @pytest.mark.parametrize("integer", [False, True])
 def test_an_axis_tops_at_the_lowest_round_number_above_every_value(integer) -> None:
     """charts.top_of: the lowest of 1, 2, 4, 5, 10, 20 times a power of ten at or above the
@@ -567,17 +598,26 @@ def test_the_learning_chart_is_drawn_again_only_when_a_run_ends_or_the_model_cha
     assert drawn == [0, 1, 1]
 
 
-def test_the_card_lists_the_runs_last_events_each_once_oldest_first() -> None:
+@pytest.mark.parametrize(
+    ("settings", "ahead"),
+    [(SMALL, 0), ({**SMALL, "runs": 300, "steps_per_run": 5}, 5 * 257)],
+    ids=["a-set", "past-run-256"],  # Python keeps one object for each int up to 256 only
+)
+def test_the_card_lists_the_runs_last_events_each_once_oldest_first(
+    settings: dict, ahead: int
+) -> None:
     """AppModel.events: after any round, the last ``LAST_EVENTS`` events of the run under way,
     as the model's own event log has them: each once, oldest first, none of an earlier run."""
     from swarm_forage.visualization.session import LAST_EVENTS, build_scenario, defaults
 
-    app = AppModel(SMALL)
-    logged = ForagingModel(
-        build_scenario({**defaults(), **SMALL}), collect_steps=False, events=True
-    )
+    app = AppModel(settings)
+    scenario = build_scenario({**defaults(), **settings})
+    logged = ForagingModel(scenario, collect_steps=False, events=True)
+    for _ in range(ahead):
+        app.step()
+        logged.step()
     seen = 0
-    for _ in range(2 * SMALL["steps_per_run"]):
+    for _ in range(2 * settings["steps_per_run"]):
         app.step()
         logged.step()
         log = logged.events_frame()
@@ -585,4 +625,5 @@ def test_the_card_lists_the_runs_last_events_each_once_oldest_first() -> None:
         shown = [(e.run, e.step, e.robot, e.kind, e.x, e.z) for e in app.events]
         assert shown == list(mine.itertuples(index=False, name=None))
         seen = max(seen, len(mine))
-    assert seen == LAST_EVENTS  # the list filled up, and events went on coming after
+    assert seen > 0  # events were listed
+    assert ahead or seen == LAST_EVENTS  # in the set's first runs, the list fills up

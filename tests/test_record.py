@@ -172,6 +172,19 @@ def test_run_writes_the_trajectory_and_the_event_log(tmp_path: Path) -> None:
     assert (tmp_path / "quiet" / "trajectory.png").exists()
 
 
+def test_a_set_where_nothing_happens_still_writes_its_event_log_beside_the_trajectory(
+    tmp_path: Path,
+) -> None:
+    """``--events``: a set without a single event (one robot, one step) still writes
+    events.csv, its header and no rows, so that reading it never needs a special case."""
+    out = tmp_path / "quiet"
+    args = ["run", "--policy", "greedy", "--runs", "1", "--steps", "1", "--param", "robots=1"]
+    assert main([*args, "--events", "--out", str(out)]) == 0
+    events = pd.read_csv(out / "events.csv")
+    assert tuple(events.columns) == EVENT_COLUMNS and len(events) == 0
+    assert (out / "trajectory.png").exists()
+
+
 def test_every_line_of_the_trajectory_figure_is_at_least_a_pixel_wide(tmp_path, monkeypatch):
     """figures' rule: a line thinner than a pixel at the saved resolution fades out (the home's
     outline, the rings of the puck cells, the panels' frames)."""
