@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 
 from swarm_forage.model.arena import Arena
-from swarm_forage.model.engine import BEGIN_SET, TURN, as_move, output
+from swarm_forage.model.engine import BEGIN_SET, MEASURE, TURN, as_move, output
 from swarm_forage.model.fastcall import rng_handle
 from swarm_forage.model.layout import Layout
+from swarm_forage.model.metrics import metric_names
 from swarm_forage.model.scenario import ForagingScenario
 from swarm_forage.model.setup import set_up
 from swarm_forage.model.state import Move, Sim
@@ -87,6 +88,12 @@ class Bench:
     def start_set(self) -> None:
         """The policy's start of a set (``start_set``), drawing nothing."""
         self._call(BEGIN_SET)
+
+    def measure(self) -> dict[str, float]:
+        """Every metric of the set now, by name (``MEASURE``: each metric's own rule, as the
+        drivers call it; no compile of a rule apart for a call from Python)."""
+        self._call(MEASURE)
+        return dict(zip(metric_names(), self._out.metrics[0].tolist(), strict=True))
 
     def step(self, i: int = 0) -> Move:
         """Robot i's step (``rules.robot_step``), drawing from ``self.rng``."""

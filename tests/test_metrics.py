@@ -12,7 +12,6 @@ from swarm_forage.agents.policies.fifo_list import SIZE
 from swarm_forage.errors import UsageError
 from swarm_forage.experiments.tables import set_values, summarise
 from swarm_forage.model import ForagingModel
-from swarm_forage.model import metrics as m
 from swarm_forage.model.kernel import simulate_set
 from swarm_forage.model.scenario import ForagingScenario
 from tests.conftest import Bench
@@ -21,16 +20,17 @@ from tests.conftest import Bench
 def test_state_and_area_exploration_have_their_own_denominators():
     b = Bench(4, 3, robots=1)  # 12 cells, no home: 12 states with G = 0, 12 with G = 1
     b.home[0, 0] = True  # now 12 + 11 reachable states, 12 cells
-    sim = b.sim._replace(site=b.sim.site._replace(n_states=23, n_cells=12))
+    b.sim = sim = b.sim._replace(site=b.sim.site._replace(n_states=23, n_cells=12))
     sim.floor.visited[:] = False
     sim.floor.visited[1, 1, 0] = sim.floor.visited[1, 1, 1] = True  # one cell, both states
     sim.floor.visited[2, 2, 1] = True
-    assert m.explored_states(sim) == pytest.approx(3 / 23)
-    assert m.explored_area(sim) == pytest.approx(2 / 12)
     sim.floor.seen[:] = False
     sim.floor.seen[3, 0, 0] = sim.floor.seen[1, 1, 0] = True  # one new cell, one known state
-    assert m.explored_states_cumulative(sim) == pytest.approx(4 / 23)
-    assert m.explored_area_cumulative(sim) == pytest.approx(3 / 12)
+    now = b.measure()
+    assert now["explored_states"] == pytest.approx(3 / 23)
+    assert now["explored_area"] == pytest.approx(2 / 12)
+    assert now["explored_states_cumulative"] == pytest.approx(4 / 23)
+    assert now["explored_area_cumulative"] == pytest.approx(3 / 12)
 
 
 def test_counts_and_reward_come_from_the_runs_tally():
@@ -39,9 +39,10 @@ def test_counts_and_reward_come_from_the_runs_tally():
     b.sim.floor.tally[:] = (7, 3, 4, 9, 2, 5)
     b.sim.floor.clock[1] = 123
     b.sim.floor.reward[0] = -41.5
-    assert (m.steps(b.sim), m.pucks_home(b.sim), m.collisions(b.sim)) == (123, 3, 7)
-    assert (m.collisions_robot(b.sim), m.collisions_wall(b.sim)) == (2, 5)
-    assert m.total_reward(b.sim) == -41.5
+    now = b.measure()
+    assert (now["steps"], now["pucks_home"], now["collisions"]) == (123, 3, 7)
+    assert (now["collisions_robot"], now["collisions_wall"]) == (2, 5)
+    assert now["reward"] == -41.5
 
 
 def test_the_policy_gauge_is_fifo_lists_mean_list_size():
