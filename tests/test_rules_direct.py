@@ -420,18 +420,19 @@ def test_each_metric_reads_its_own_counter():
     floor.visited[0, 1, 0] = floor.visited[2, 2, 1] = True
     floor.seen[:] = False
     floor.seen[0, 1, 0] = floor.seen[3, 3, 0] = True
-    assert metrics.steps(b.sim) == 37.0
-    assert metrics.collisions(b.sim) == 11.0
-    assert metrics.pucks_home(b.sim) == 4.0
-    assert metrics.total_reward(b.sim) == -12.5
+    now = b.measure()  # each metric's rule, as the drivers call it
+    assert now["steps"] == 37.0
+    assert now["collisions"] == 11.0
+    assert now["pucks_home"] == 4.0
+    assert now["reward"] == -12.5
     assert metrics.count_states(floor.visited) == 2
     assert metrics.count_states_with(floor.visited, floor.seen) == 3
     n = b.sim.site.n_states
-    assert metrics.explored_states(b.sim) == 2 / n
-    assert metrics.explored_states_cumulative(b.sim) == 3 / n
+    assert now["explored_states"] == 2 / n
+    assert now["explored_states_cumulative"] == 3 / n
     assert metrics.count_cells(floor.visited) == 2
     assert metrics.count_cells_with(floor.visited, floor.seen) == 3
-    assert metrics.explored_area(b.sim) == 2 / b.sim.site.n_cells
+    assert now["explored_area"] == 2 / b.sim.site.n_cells
 
 
 # --- random choices: exact, from the draws ------------------------------------------------------
@@ -788,9 +789,9 @@ def test_resetting_the_world_empties_every_gripper_and_sets_searching():
 def test_policy_gauge_is_the_runs_mean_report_over_all_robots():
     b = Bench(4, 4, robots=3)
     b.sim.swarm.gauge[:] = [[10.0, 2.0], [6.0, 2.0], [0.0, 0.0]]
-    assert metrics.policy_gauge(b.sim) == 4.0  # (10 + 6) / (2 + 2)
+    assert b.measure()["policy_gauge"] == 4.0  # (10 + 6) / (2 + 2)
     b.sim.swarm.gauge[:] = 0.0
-    assert math.isnan(metrics.policy_gauge(b.sim))
+    assert math.isnan(b.measure()["policy_gauge"])
 
 
 def test_metrics_are_found_by_name():
