@@ -453,6 +453,25 @@ def test_an_axis_tops_at_the_lowest_round_number_above_every_value(integer) -> N
         rounds = [t for t in rounds if t >= high and (not integer or t % 2 == 0)]
         top = charts.top_of(np.array([0.0, high]), fraction=False, integer=integer)
         assert top == pytest.approx(rounds[0]), high
+    for nothing in (np.zeros(0), np.zeros(3), np.array([-2.0, 0.0])):  # nothing above 0
+        assert charts.top_of(nothing, fraction=False, integer=integer) == (2.0 if integer else 1.0)
+
+
+def test_a_panels_grid_lines_are_at_its_plots_bottom_middle_and_top() -> None:
+    """charts.panel: three grid lines across the plot, at 0 (its bottom), half the axis's top
+    and the top, each labelled with its value."""
+    import re
+
+    width, height = 300, 120
+    x0, x1 = charts.LEFT, width - charts.RIGHT
+    y0, y1 = charts.TOP, height - charts.BOTTOM
+    svg = charts.panel(
+        width, height, np.arange(5.0), np.array([0, 1, 3, 2, 4.0]), (0, 4), "t", "#000"
+    )
+    rows = re.findall(rf'<line x1="{x0}" x2="{x1}" y1="([\d.]+)" y2="([\d.]+)"', svg)
+    assert [(float(a), float(b)) for a, b in rows] == [(y, y) for y in (y1, (y0 + y1) / 2, y0)]
+    labels = re.findall(rf'<text x="{x0 - 4}" y="([\d.]+)" text-anchor="end">([^<]*)<', svg)
+    assert [(float(y), text) for y, text in labels] == [(y1, "0"), ((y0 + y1) / 2, "2"), (y0, "4")]
 
 
 def test_the_run_charts_panels_stack_under_its_heading_inside_it() -> None:

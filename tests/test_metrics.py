@@ -116,3 +116,23 @@ def test_collisions_split_into_robots_and_walls_or_boxes_in_every_run():
     runs = simulate_set(scenario, 3).runs
     assert (runs["collisions_robot"] + runs["collisions_wall"]).equals(runs["collisions"])
     assert (runs["collisions_robot"] > 0).all() and (runs["collisions_wall"] > 0).all()
+
+
+def test_a_confidence_interval_is_students_t_from_two_values_on():
+    """tables.confidence_interval: the mean, and the Student-t half-width (n - 1 degrees of
+    freedom, the sample's standard deviation); no width below two values."""
+    from scipy import stats
+
+    from swarm_forage.experiments.tables import confidence_interval
+
+    values = np.array([3.0, 7.5, 4.0, 9.0, 1.5, 6.0, 2.0, 8.5])
+    assert all(math.isnan(x) for x in confidence_interval(values[:0]))
+    mean, half = confidence_interval(values[:1])
+    assert mean == 3.0 and math.isnan(half)
+    for n in range(2, len(values) + 1):
+        sample = values[:n]
+        mean, half = confidence_interval(sample)
+        sd = float(np.std(sample, ddof=1))
+        assert mean == pytest.approx(sample.mean())
+        assert half == pytest.approx(stats.t.ppf(0.975, n - 1) * sd / math.sqrt(n)), n
+    assert confidence_interval(values, 0.5)[1] < confidence_interval(values)[1]

@@ -66,6 +66,13 @@ def test_record_writes_a_gif_side_by_side(tmp_path: Path) -> None:
     assert video.shape[0] == done.frames and video.shape[1:3] == done.shape[:2]
     single = digest(replace(plan, layout="sequence", runs=(1,)))[2]
     assert done.shape[1] >= 2 * single[1]  # two panels beside each other
+    # no fps given: the command's default frame rate, each frame shown that long
+    from swarm_forage.cli import build_parser
+
+    default = build_parser().parse_args(["record", "--runs", "1", "-o", "runs.gif"]).fps
+    assert done.fps == default
+    shown = iio.immeta(tmp_path / "runs.gif", index=0)["duration"]  # GIF keeps 10 ms steps
+    assert abs(shown - 1000 / default) <= 5
 
 
 def test_versus_puts_two_policies_side_by_side() -> None:

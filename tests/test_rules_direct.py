@@ -244,6 +244,23 @@ def test_a_collision_counts_as_into_a_robot_or_into_a_wall_or_box():
     assert not rules.hits_robot.py_func(rules.cells(b.sim.site, b.sim.floor), -1, 2)
 
 
+def test_a_move_hits_a_robot_exactly_where_one_stands_in_the_arena_edges_included():
+    """rules.hits_robot: into a cell a robot holds, anywhere in the arena (its first and last
+    rows and columns too); never into an empty cell or off the arena."""
+    b = Bench(5, 4, robots=2)
+    hits = rules.hits_robot.py_func
+    for x in range(-1, 6):
+        for z in range(-1, 5):
+            inside = 0 <= x < 5 and 0 <= z < 4
+            if inside:
+                b.place(1, x, z)
+            grid = rules.cells(b.sim.site, b.sim.floor)
+            assert hits(grid, x, z) == inside, (x, z)
+            if inside:
+                b.occupant[x, z] = -1
+                assert not hits(rules.cells(b.sim.site, b.sim.floor), x, z), (x, z)
+
+
 def test_the_event_log_stops_at_its_capacity():
     log = Bench(robots=1, events=2).sim.log
     clock = np.zeros(CLOCK_SLOTS, np.int64)
