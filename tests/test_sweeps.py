@@ -638,3 +638,42 @@ def test_learning_curves_average_consecutive_runs_into_at_most_the_points_asked(
             assert len(curve) == -(-5 // width) <= points
             assert curve["run"].tolist() == expected["run"].tolist(), (points, policy)
             assert curve["pucks_home"].tolist() == pytest.approx(expected["pucks_home"].tolist())
+
+
+def test_a_range_may_hold_a_single_value_and_an_empty_one_is_refused():
+    """``[vary] name = { start, stop, step }``: stop included, so start = stop is one value;
+    a range that reaches no value (a step the wrong way) is refused, naming it."""
+
+    def ranged(name: str, start: float, stop: float, step: float) -> list:
+        vary = {name: {"start": start, "stop": stop, "step": step}}
+        return list(parse_spec({"sweep": {"seeds": 1}, "vary": vary}).vary[name])
+
+    assert ranged("alpha", 0.2, 0.2, 0.1) == [0.2]
+    assert ranged("n0", 3, 4, 1) == [3, 4]
+    with pytest.raises(SpecError, match=r"\[vary\] alpha range .* is empty"):
+        ranged("alpha", 0.3, 0.1, 0.1)
+
+
+def test_run_tasks_reports_each_finished_item_and_yields_it_with_its_result():
+    """protocol.run_tasks in this process (one worker, or a single item): every item once, in
+    order, with fn's result, and progress(1) after each."""
+    from swarm_forage.experiments.protocol import run_tasks
+
+    for items, workers in (([3, 1, 4, 1, 5], 1), ([9], 4), ([], 1)):
+        ticks: list[int] = []
+        done = list(run_tasks(items, lambda k: k * k, workers=workers, progress=ticks.append))
+        assert done == [(k, k * k) for k in items]
+        assert ticks == [1] * len(items)
+
+
+def test_a_tasks_rows_are_one_table_indexed_from_0(monkeypatch):
+    """protocol.run_task: a set's per-run rows, its chunks joined into one table numbered 0 to
+    n - 1 (as pandas would number it), in run order."""
+    from swarm_forage.experiments.protocol import SetTask, run_task
+    from swarm_forage.model import kernel
+
+    monkeypatch.setattr(kernel, "CHUNK_RUNS", 2)  # five runs come in three chunks
+    task = SetTask({"policy": "greedy", "runs": 5, "steps_per_run": 120}, set_index=0, seed=3)
+    rows = run_task(task)
+    assert rows.index.equals(pd.RangeIndex(5))
+    assert rows["run"].tolist() == [1, 2, 3, 4, 5]
