@@ -161,6 +161,23 @@ def test_a_scene_of_a_running_set_shows_its_tabu_list():
     assert image.shape[1] == frame.shape[1] and image.shape[0] > frame.shape[0] + 42
 
 
+def test_a_view_of_a_robot_past_the_swarm_shows_its_last_robot():
+    """Scene.arena: a robot overlay asked for a robot the swarm does not have (a view kept
+    from a larger swarm) shows, and highlights, the swarm's last robot."""
+    from swarm_forage.model.model import ForagingModel
+
+    model = ForagingModel(policy="greedy", runs=1, steps_per_run=200, rng=5)
+    for _ in range(60):
+        model.step()
+    scene = Scene(model.sim, model.engine, cell=10)
+    last = model.sim.swarm.pos.shape[0] - 1
+    for name in ("max-q-0", "max-q-1"):
+        expected, _ = scene.arena(model.sim, View(name, last))
+        for robot in (last + 1, last + 3, 40):
+            frame, _ = scene.arena(model.sim, View(name, robot))
+            assert np.array_equal(frame, expected), (name, robot)
+
+
 def test_draw_reads_a_sims_state(bench_sim):
     b = bench_sim
     b.place(0, 2, 2, g=1)
