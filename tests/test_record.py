@@ -226,6 +226,38 @@ def test_every_line_of_the_trajectory_figure_is_at_least_a_pixel_wide(tmp_path, 
     assert not thin, f"lines under a pixel wide at {dpi} dpi: {thin}"
 
 
+def test_the_trajectory_figure_draws_each_cell_centred_on_its_coordinates(
+    tmp_path, monkeypatch
+) -> None:
+    """figures.trajectory_figure: every panel spans the arena cell for cell, cell (x, z) over
+    x - 0.5 to x + 0.5 and z - 0.5 to z + 0.5, so that the puck rings, drawn at the puck cells'
+    coordinates, sit in the middle of their cells."""
+    from matplotlib.collections import PathCollection
+
+    from swarm_forage.experiments import figures
+
+    saved = []
+
+    class Kept(figures.Figure):
+        def savefig(self, fname, *, dpi, **kwargs):
+            saved.append(self)
+            return super().savefig(fname, dpi=dpi, **kwargs)
+
+    monkeypatch.setattr(figures, "Figure", Kept)
+    seen = observe_set(ForagingScenario(policy="greedy", runs=1, steps_per_run=200), 5)
+    figures.trajectory_figure(seen, "greedy", tmp_path / "trajectory.png")
+    [fig] = saved
+    width, height = seen.obstacle.shape
+    panels = [ax for ax in fig.axes if ax.images]
+    assert len(panels) == 6  # four modes, two max-Q maps
+    for ax in panels:
+        for image in ax.images:
+            assert tuple(image.get_extent()) == (-0.5, width - 0.5, -0.5, height - 0.5)
+            assert image.get_array().shape == (height, width)  # one pixel a cell
+    rings = [c for ax in panels for c in ax.collections if isinstance(c, PathCollection)]
+    assert rings and all(np.array_equal(r.get_offsets(), seen.puck_cells) for r in rings)
+
+
 def test_observed_visits_add_up_to_the_runs() -> None:
     scenario = ForagingScenario(policy="epsilon-greedy", runs=4, steps_per_run=800, robots=4)
     chunks: list[pd.DataFrame] = []

@@ -297,6 +297,23 @@ def test_a_finished_reproduce_run_again_runs_nothing_and_writes_the_same(
     assert len(pd.read_csv(tmp_path / "export.csv")) == 2 * 10
 
 
+def test_a_reproduce_over_one_with_other_arguments_starts_afresh_whichever_they_are(
+    tmp_path, capsys
+):
+    """Any change of arguments (sets, engine) over a reproduce's folder starts it afresh, said
+    so, and back again: whichever way the stored arguments differ from the new ones."""
+    out = tmp_path / "out"
+    small = ["reproduce", "--policies", "greedy", "--runs", "2", "--steps", "100"]
+    small += ["--workers", "1", "--out", str(out)]
+    steps = [("1", "kernel"), ("2", "kernel"), ("1", "kernel"), ("1", "mesa"), ("1", "kernel")]
+    for k, (sets, engine) in enumerate(steps):
+        assert main([*small, "--sets", sets, "--engine", engine]) == 0
+        err = capsys.readouterr().err
+        assert ("starting afresh" in err) == (k > 0), (k, err)
+        runs = pd.read_csv(out / "runs.csv")
+        assert len(runs) == 2 * int(sets) and set(runs["engine"]) == {engine}, k
+
+
 def test_reproduce_refuses_a_sweeps_folder_and_leaves_it_alone(tmp_path, capsys):
     from tests.test_sweeps import TINY, write
 
