@@ -269,3 +269,35 @@ def test_an_unknown_engines_setting_gets_one_line_and_exit_code_2(tmp_path, caps
     assert main(args) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "SWARM_FORAGE_ENGINES='fastest' is not one of" in err[0]
+
+
+def test_sizes_read_as_a_person_reads_them():
+    """output.size: bytes in the largest unit they fill, to one decimal; bytes below a kB."""
+    from swarm_forage.experiments.output import size
+
+    shown = [size(n) for n in (0, 999, 1000, 20e3, 512e6, 3.1e9, 2.5e12, 7e15)]
+    assert shown == [
+        "0 bytes",
+        "999 bytes",
+        "1.0 kB",
+        "20.0 kB",
+        "512.0 MB",
+        "3.1 GB",
+        "2.5 TB",
+        "7000.0 TB",
+    ]
+
+
+def test_reproduces_defaults_are_the_papers_protocol_as_the_readme_gives_it():
+    """``forage reproduce`` without --sets, --runs or --steps runs what the README's synopsis
+    says: 10 sets of 40 runs of 30,000 time-steps (the paper's protocol); --quick its own."""
+    import re
+
+    from swarm_forage.experiments.reproduce import FULL
+
+    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    found = re.search(r"forage reproduce \[--sets (\d+) --runs (\d+) --steps (\d+)\]", readme)
+    assert found, "the README's synopsis of forage reproduce"
+    sets, runs, steps = map(int, found.groups())
+    assert (FULL["sets"], FULL["runs"], FULL["steps_per_run"]) == (sets, runs, steps)
+    assert (sets, runs, steps) == (10, 40, 30_000)

@@ -338,6 +338,23 @@ def test_every_environment_renders_each_mode_alike(make, capsys):
     assert capsys.readouterr().out.endswith(f"{task.text()}\n")  # the last text printed
 
 
+@pytest.mark.parametrize("make", CONSTRUCTORS, ids=["aec", "parallel", "single"])
+def test_only_human_mode_prints_and_it_prints_the_map_at_reset(make, capsys):
+    """render_mode="human" shows the text map as reset starts an episode (Gymnasium's rule:
+    human rendering happens in reset and step, unasked); the other modes print nothing."""
+    for mode in (None, "rgb_array", "ansi", "human"):
+        env = make(render_mode=mode, max_cycles=50)
+        capsys.readouterr()
+        env.reset(seed=3)
+        printed = capsys.readouterr().out
+        task = (env.aec if isinstance(env, SingleRobotEnv) else env).task
+        if mode == "human":  # the text map (the single env's reset then plays the others)
+            alone = not isinstance(env, SingleRobotEnv)
+            assert printed == f"{task.text()}\n" if alone else "carrying a puck" in printed
+        else:
+            assert printed == "", mode
+
+
 @pytest.mark.parametrize("move_steps", [1, 3])
 def test_max_cycles_is_the_rounds_of_an_episode_whatever_a_move_takes(move_steps):
     """max_cycles rounds: steps_per_run = max_cycles * move_steps time-steps, and an episode

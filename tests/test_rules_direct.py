@@ -1128,3 +1128,15 @@ def test_a_rule_calls_only_rules():
                 if isinstance(target, types.FunctionType) and not hasattr(target, "py_func"):
                     plain.append(f"{module.__name__}.{name} calls {called}")
     assert seen > 50 and not plain
+
+
+def test_a_number_too_large_for_its_kind_is_refused_in_one_line():
+    """Param.coerce: an int too large for a float (Python's OverflowError) is refused like
+    any value that is not the parameter's kind, with a ValueError naming it."""
+    from swarm_forage.model.scenario import PARAMETERS
+
+    huge = 10**400
+    with pytest.raises(ValueError, match=r"^alpha = 1000+ is not a number$"):
+        PARAMETERS["alpha"].coerce(huge)
+    with pytest.raises(ValueError, match=r"is not a whole number"):
+        PARAMETERS["n0"].coerce("inf")

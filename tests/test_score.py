@@ -490,3 +490,27 @@ def test_without_spread_a_lead_is_being_strictly_ahead_in_every_set(most, nan_te
     assert one_sided_p(better, worse, most) == 0.0
     assert one_sided_p(worse, better, most) == 1.0
     assert one_sided_p(low, tied, most) == 1.0  # level is not ahead
+
+
+def test_a_gauge_settles_where_the_last_quarter_of_each_set_puts_it():
+    """score's gauge columns: a gauge-reporting policy's mean and 5th-95th percentiles over the
+    runs in the last quarter of the set (run > 3/4 of the last), and whether that band lies in
+    the band asked; a policy without a gauge has no columns."""
+    from swarm_forage.experiments.score import _settling
+
+    gauge = [9.0, 8.0, 7.0, 6.0, 5.0, 4.0, 2.5, 2.7]  # runs 1..8: the last quarter is 7 and 8
+    world = pd.DataFrame(
+        {
+            "policy": ["fifo-list"] * 8 + ["greedy"] * 8,
+            "run": list(range(1, 9)) * 2,
+            "policy_gauge": gauge + [np.nan] * 8,
+        }
+    )
+    out = _settling(world, (2.0, 3.0))
+    assert out["gauge_fifo-list_late_mean"] == pytest.approx(2.6)
+    low, high = np.percentile([2.5, 2.7], [5, 95])
+    assert out["gauge_fifo-list_late_p05"] == pytest.approx(low)
+    assert out["gauge_fifo-list_late_p95"] == pytest.approx(high)
+    assert out["gauge_fifo-list_settles_within"] is True
+    assert _settling(world, (2.6, 3.0))["gauge_fifo-list_settles_within"] is False
+    assert not any(k.startswith("gauge_greedy") for k in out)
