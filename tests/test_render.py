@@ -178,6 +178,24 @@ def test_a_view_of_a_robot_past_the_swarm_shows_its_last_robot():
             assert np.array_equal(frame, expected), (name, robot)
 
 
+def test_stacked_pictures_sit_one_below_the_other_gap_apart_on_paper():
+    """picture.stack: the parts top to bottom, left-aligned, ``gap`` pixels between each two
+    (none above the first or below the last), paper wherever no part is."""
+    rng = np.random.default_rng(1)
+    parts = [rng.integers(0, 200, (h, w, 3), dtype=np.uint8) for h, w in ((5, 9), (3, 4), (6, 7))]
+    for gap in (0, 4):
+        out = picture.stack(parts, gap=gap)
+        assert out.shape == (5 + 3 + 6 + 2 * gap, 9, 3)
+        y = 0
+        for part in parts:
+            h, w = part.shape[:2]
+            assert np.array_equal(out[y : y + h, :w], part)
+            assert (out[y : y + h, w:] == picture.PAPER).all()
+            assert (out[y + h : y + h + gap] == picture.PAPER).all()
+            y += h + gap
+        assert y - gap == out.shape[0]
+
+
 def test_draw_reads_a_sims_state(bench_sim):
     b = bench_sim
     b.place(0, 2, 2, g=1)
