@@ -22,7 +22,7 @@ if [ ! -f "$WORK/$SESSION" ]; then  # a new session on a fresh copy (a resumed o
   rm -rf "${WORK:?}/tests" && cp -rp "$ROOT/tests" "$WORK/tests"
   find "$WORK/swarm_forage" "$WORK/tests" -name __pycache__ -type d -prune -exec rm -rf {} +
 fi
-cp "$ROOT/pyproject.toml" "$ROOT/tools/mutation.toml" "$ROOT/tools/mutation.py" "$WORK/"
+cp "$ROOT/pyproject.toml" "$ROOT/README.md" "$ROOT/tools/mutation.toml" "$ROOT/tools/mutation.py" "$WORK/"
 cd "$WORK"
 export PYTHONPATH="$WORK" NUMBA_CACHE_DIR="$WORK/numba" PATH="$(dirname "$PY"):$PATH"
 export MUTATION_SESSION="$SESSION"
