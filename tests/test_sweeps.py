@@ -677,3 +677,59 @@ def test_a_tasks_rows_are_one_table_indexed_from_0(monkeypatch):
     rows = run_task(task)
     assert rows.index.equals(pd.RangeIndex(5))
     assert rows["run"].tolist() == [1, 2, 3, 4, 5]
+
+
+def test_seeds_are_a_count_of_one_or_more_or_a_list_of_distinct_seeds_of_any_length():
+    """``[sweep] seeds``: a count (1 or more; 0 is refused, a sweep of nothing) or a list of
+    distinct seeds, however long (a seed twice is refused, naming it)."""
+    assert len(parse_spec({"sweep": {"seeds": 1}}).seeds) == 1
+    for bad in (0, -2):
+        with pytest.raises(SpecError, match=r"must be a count \(an integer >= 1\)"):
+            parse_spec({"sweep": {"seeds": bad}})
+    many = list(range(1000, 1300))  # more than Python keeps one object for (256)
+    assert parse_spec({"sweep": {"seeds": many}}).seeds == tuple(many)
+    with pytest.raises(SpecError, match="seeds lists 1007 twice"):
+        parse_spec({"sweep": {"seeds": [*many, 1007]}})
+
+
+def test_run_tasks_keeps_at_most_two_items_a_worker_in_flight_and_starts_them_in_order(
+    monkeypatch,
+):
+    """protocol.run_tasks with workers: at most 2 x workers items submitted and not yet done
+    (so that items start in the order given and an interrupted batch has covered the first
+    ones); every item yielded once with its result. A thread pool stands in for the
+    processes, which changes nothing of the bookkeeping."""
+    import threading
+    from concurrent.futures import ThreadPoolExecutor
+
+    from swarm_forage.experiments import protocol
+
+    submitted: list[int] = []
+    flying, most = [0], [0]
+    lock = threading.Lock()
+
+    class Pool(ThreadPoolExecutor):
+        def __init__(self, workers, **_):
+            super().__init__(workers)
+
+        def submit(self, fn, item):
+            with lock:
+                submitted.append(item)
+                flying[0] += 1
+                most[0] = max(most[0], flying[0])
+
+            def run(k):
+                time.sleep(0.002)
+                with lock:
+                    flying[0] -= 1
+                return fn(k)
+
+            return super().submit(run, item)
+
+    monkeypatch.setattr(protocol, "ProcessPoolExecutor", Pool)
+    monkeypatch.setattr(protocol, "warm_up", lambda *a, **k: None)
+    items = list(range(40))
+    done = dict(protocol.run_tasks(items, lambda k: k + 1, workers=3))
+    assert done == {k: k + 1 for k in items}
+    assert submitted == items  # in the order given
+    assert most[0] <= 2 * 3
