@@ -295,3 +295,14 @@ def test_one_watched_pass_sees_the_same_set_on_either_engine() -> None:
     assert np.array_equal(kernel.visits, mesa.visits) and np.array_equal(kernel.q, mesa.q)
     assert kernel.visits.sum() == kernel.steps * scenario.robots > 0
     pd.testing.assert_frame_equal(logs["kernel"], logs["mesa"], check_dtype=False)
+
+
+def test_a_run_far_into_the_set_is_reached_by_computing_the_runs_before_it() -> None:
+    """Plan(runs=(n,)): the runs before n are computed without frames, then run n is drawn,
+    however far into the set (past run 256 too): its frames are those of a set played to it."""
+    many = {**TINY, "runs": 300, "steps_per_run": 4}
+    far = digest(Plan(many, seed=2, runs=(299,), every=1, cell=4))
+    assert far[1] > 0
+    again = digest(Plan(many, seed=2, runs=(299,), every=1, cell=4))
+    assert far == again
+    assert far != digest(Plan(many, seed=2, runs=(298,), every=1, cell=4))

@@ -305,6 +305,8 @@ def test_a_discrete_colour_bar_writes_each_count_under_its_own_swatch():
     edges = np.flatnonzero(np.diff(np.r_[False, coloured, False].astype(np.int8)))
     swatches = list(zip(edges[::2], edges[1::2], strict=True))  # [start, stop) of each
     assert len(swatches) == 5
+    assert swatches[0][0] == 4 and swatches[-1][1] == width - 4 - 2  # the bar's width, in all
+    assert max(b - a for a, b in swatches) - min(b - a for a, b in swatches) <= 1  # alike
     below = (bar[28:] < 200).any(axis=(0, 2))  # columns with ink under the bar
     for count, (start, stop) in enumerate(swatches):
         ink = np.flatnonzero(below[start:stop])
