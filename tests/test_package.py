@@ -89,8 +89,12 @@ class Install:
     again: subprocess.CompletedProcess
 
     def command(self, name: str, *args: str) -> list[str]:
-        """``name`` from the install's bin/, run as its user (root without its write override)."""
-        return [*without_write_override(), str(self.venv / "bin" / name), *args]
+        return as_user(self.venv, name, *args)
+
+
+def as_user(venv: Path, name: str, *args: str) -> list[str]:
+    """``name`` from ``venv``'s bin/, run as its user (root without its write override)."""
+    return [*without_write_override(), str(venv / "bin" / name), *args]
 
 
 @pytest.fixture(scope="module")
@@ -108,15 +112,13 @@ def fresh(wheel: Path, tmp_path_factory: pytest.TempPathFactory) -> Iterator[Ins
     home.mkdir()
     work.mkdir()
     env = {"PATH": os.environ["PATH"], "HOME": str(home), "XDG_CACHE_HOME": str(home / "cache")}
-    install = Install(
-        venv, package, env, home / "cache" / "swarm-forage" / "numba", work, *[None] * 2
-    )
+    cache = home / "cache" / "swarm-forage" / "numba"
     args = ["run", "--policy", "greedy", "--runs", "2", "--steps", "300"]
     try:
-        assert not install.cache.exists()
-        install.first = run(install.command("forage", *args), env=env, cwd=work)
-        install.again = run(install.command("forage", *args, "--out", "again"), env=env, cwd=work)
-        yield install
+        assert not cache.exists()
+        first = run(as_user(venv, "forage", *args), env=env, cwd=work)
+        again = run(as_user(venv, "forage", *args, "--out", "again"), env=env, cwd=work)
+        yield Install(venv, package, env, cache, work, first, again)
     finally:
         for folder in folders:
             folder.chmod(0o755)

@@ -128,7 +128,7 @@ def pytest_runtest_logreport(report) -> None:
 
 def pytest_sessionfinish(session, exitstatus) -> None:
     """Keep the latest durations: the baseline's first ones may include compiling."""
-    if os.environ.get("MUTATION_RECORD"):
+    if RECORDING:
         _save_record()
     took = json.loads(DURATIONS.read_text()) if DURATIONS.exists() else {}
     took.update({k: v for k, v in _took.items() if not math.isnan(v)})
@@ -141,6 +141,9 @@ def pytest_sessionfinish(session, exitstatus) -> None:
 # fixture's lines count for every test that uses the fixture (a module's fixture runs once for
 # all of them); what runs before the first test (imports, module-level code) is "import".
 
+RECORDING = os.environ.get("MUTATION_RECORD")  # the file the record goes to, if recording
+_ROOT = str(HERE) + os.sep
+_OURS = str(HERE / "swarm_forage") + os.sep
 _record: dict = {"import": set(), "tests": {}, "fixtures": {}, "spawns": set()}
 _bucket: list[set] = []  # the innermost recording: the fixture being set up, or the test
 _test: list[str] = []  # the running test's node id
@@ -161,12 +164,8 @@ def _spawning(original):
     return spawn
 
 
-_ROOT = str(HERE) + os.sep
-_OURS = str(HERE / "swarm_forage") + os.sep
-
-
 def pytest_configure(config) -> None:
-    if not os.environ.get("MUTATION_RECORD"):
+    if not RECORDING:
         return
     import multiprocessing.process
 
@@ -182,7 +181,7 @@ def pytest_configure(config) -> None:
 
 def pytest_collection_finish(session) -> None:
     """Import every module of the package now, so that no module-level line runs in a test."""
-    if not os.environ.get("MUTATION_RECORD"):
+    if not RECORDING:
         return
     import importlib
 
@@ -194,7 +193,7 @@ def pytest_collection_finish(session) -> None:
 
 @pytest.hookimpl(wrapper=True)
 def pytest_runtest_protocol(item, nextitem):
-    if not os.environ.get("MUTATION_RECORD"):
+    if not RECORDING:
         return (yield)
     lines: set = set()
     _bucket.append(lines)
@@ -211,7 +210,7 @@ def pytest_runtest_protocol(item, nextitem):
 @pytest.hookimpl(wrapper=True)
 def pytest_fixture_setup(fixturedef, request):
     """A fixture's lines are recorded apart: they count for every test that uses it."""
-    if not os.environ.get("MUTATION_RECORD"):
+    if not RECORDING:
         return (yield)
     lines = _record["fixtures"].setdefault(f"{fixturedef.baseid}::{fixturedef.argname}", set())
     _bucket.append(lines)
@@ -247,7 +246,7 @@ def _save_record() -> None:
         "lines": {f: {str(k): sorted(v) for k, v in by.items()} for f, by in lines.items()},
         "spawns": sorted(_record["spawns"]),
     }
-    Path(os.environ["MUTATION_RECORD"]).write_text(json.dumps(out))
+    Path(RECORDING).write_text(json.dumps(out))
     tool = sys.monitoring.COVERAGE_ID  # recorded: stop before the interpreter's shutdown
     sys.monitoring.set_events(tool, 0)
     sys.monitoring.register_callback(tool, sys.monitoring.events.LINE, None)
