@@ -23,6 +23,7 @@ next run. The set's state is the ``Sim`` record the compiled kernel uses too
 from __future__ import annotations
 
 from collections.abc import Callable
+from types import FunctionType
 from typing import Any
 
 import mesa
@@ -41,12 +42,38 @@ from swarm_forage.model.engine import (
     output,
     shuffle,
 )
-from swarm_forage.model.fastcall import direct, rng_handle
+from swarm_forage.model.fastcall import Pinned, rng_handle
 from swarm_forage.model.frames import events_frame
 from swarm_forage.model.metrics import METRICS, metric_names
 from swarm_forage.model.scenario import ForagingScenario
 from swarm_forage.model.setup import set_up
 from swarm_forage.model.state import COLLISIONS, PUCKS_HOME, ROUND, RUN_STEP, SET_STEP
+
+
+class NumberCollector(mesa.DataCollector):
+    """Mesa's DataCollector for model reporters that give numbers: attribute names or
+    functions of the model.
+
+    Mesa deep-copies each value it collects, in case a reporter returns something that changes
+    later; a number cannot, and those copies were a third of the Mesa driver's time. The first
+    collection is Mesa's own (it checks the reporters); the tables, ``model_vars`` and data
+    frames are Mesa's.
+    """
+
+    def __init__(self, model_reporters: dict[str, str | Callable[[Any], Any]], **kw: Any) -> None:
+        for name, reporter in model_reporters.items():
+            if not isinstance(reporter, str | FunctionType):
+                raise TypeError(f"reporter {name!r}: an attribute name or a function of the model")
+        super().__init__(model_reporters=model_reporters, **kw)
+
+    def collect(self, model: mesa.Model) -> None:
+        if not self._validated:
+            super().collect(model)
+            return
+        self._collection_steps.append(model.time)
+        for name, reporter in self.model_reporters.items():
+            value = getattr(model, reporter, None) if type(reporter) is str else reporter(model)
+            self.model_vars[name].append(value)
 
 
 class ForagingModel(mesa.Model):
@@ -99,17 +126,18 @@ class ForagingModel(mesa.Model):
         self.positions = swarm.pos
 
         # The policy's compiled code is the batch kernel's own (``Engine.advance``), asked for one
-        # robot's turn or one moment of the protocol at a time, at the cost of the call alone
-        # (``model.fastcall``); ``_out`` says what, and holds what it did.
-        self._handle_of: np.random.Generator | None = None  # whose handle _handle holds
+        # robot's turn or one moment of the protocol at a time, on arguments unboxed once
+        # (``model.fastcall.Pinned``); ``_out`` says what, and holds what it did.
         self._out = output(scenario.robots)
-        self._advance = direct(self.engine.advance, self.sim, self.params, self._out, self._handle)
+        self._rng_held = self.rng
+        handle = rng_handle(self.rng)
+        self._advance = Pinned(self.engine.advance, self.sim, self.params, self._out, handle)
+        self._shuffle = Pinned(shuffle, self.sim.swarm.order, handle)
+        self._close_round = Pinned(close_round, self.sim)
         self._call(BEGIN_SET)
-        self._shuffle = direct(shuffle, self.sim.swarm.order, self._handle)
-        self._close_round = direct(close_round, self.sim)
         self.robots = [Khepera(self, i) for i in range(scenario.robots)]
         self.run = 1
-        self.datacollector = mesa.DataCollector(
+        self.datacollector = NumberCollector(
             model_reporters={
                 "run": "run",
                 "run_step": "run_step",
@@ -117,24 +145,27 @@ class ForagingModel(mesa.Model):
             },
             tables={"runs": ["run", *metric_names()]},
         )
-        self._now = np.zeros(len(METRICS))  # every metric's value at the last collection
+        self._now: list[float] = []  # every metric's value at the last collection
         self._start_run()
         if collect_steps:
             self._collect()
 
-    @property
-    def _handle(self) -> tuple[int, ...]:
-        """The handle (``rng_handle``) of the model's Generator, ``self.rng``. Renewed when the
-        Generator is replaced (Mesa's ``reset_rng``): an old handle points into a freed one."""
-        if self._handle_of is not self.rng:
-            self._handle_of, self._handle_now = self.rng, rng_handle(self.rng)
-        return self._handle_now
+    def _renew_handle(self) -> None:
+        """Hold the handle (``rng_handle``) of the model's Generator now, ``self.rng``, for the
+        compiled calls: Mesa's ``reset_rng`` replaces it, and an old handle points into a freed
+        one."""
+        self._rng_held = self.rng
+        handle = rng_handle(self.rng)
+        self._advance.hold(self.sim, self.params, self._out, handle)
+        self._shuffle.hold(self.sim.swarm.order, handle)
 
     def _call(self, command: int, robot: int = -1) -> int:
         """``Engine.advance`` asked for ``command`` (``model.engine``: TURN, BEGIN_RUN...)."""
+        if self.rng is not self._rng_held:
+            self._renew_handle()
         self._out.command[0] = command
         self._out.command[1] = robot
-        return self._advance(self.sim, self.params, self._out, self._handle)
+        return self._advance.call()
 
     def turn(self, i: int) -> np.ndarray:
         """Robot ``i``'s step (sense, decide, move, learn); what it did, ``Move``'s fields."""
@@ -143,7 +174,7 @@ class ForagingModel(mesa.Model):
 
     def _collect(self) -> None:
         self._call(MEASURE)
-        self._now[:] = self._out.metrics[0]
+        self._now = self._out.metrics[0].tolist()
         self.datacollector.collect(self)
 
     def _layer(self, name: str, default: Any, data: np.ndarray) -> np.ndarray:
@@ -180,11 +211,13 @@ class ForagingModel(mesa.Model):
         """A round: every robot acts once, in an order shuffled with the model's Generator."""
         if not self.running:
             return
-        order, robots = self.sim.swarm.order, self.robots
-        self._shuffle(order, self._handle)
-        for i in order.tolist():
+        if self.rng is not self._rng_held:
+            self._renew_handle()
+        robots = self.robots
+        self._shuffle.call()
+        for i in self.sim.swarm.order.tolist():
             robots[i].step()
-        over = self._close_round(self.sim)  # the clock ticks
+        over = self._close_round.call()  # the clock ticks
         self._drain_log()
         if self.collect_steps:
             self._collect()

@@ -12,6 +12,7 @@ from swarm_forage.agents.policies import PAPER_POLICIES
 from swarm_forage.model import ForagingModel
 from swarm_forage.model.arena import Arena
 from swarm_forage.model.metrics import METRICS
+from swarm_forage.model.model import NumberCollector
 
 # One puck beside home, reachable: a random walker brings it home well within the limit.
 NEAR_MAP = """
@@ -181,6 +182,36 @@ def test_datacollector_gathers_every_step():
     assert {"pucks_home", "collisions", "explored_states", "explored_area"} <= set(live)
     assert len(steps) == 1 + int(model.runs_frame()["steps"].sum())
     assert steps["run"].iloc[-1] == 2 and steps["run_step"].iloc[-1] == 150
+
+
+def test_the_models_collector_records_what_mesas_own_datacollector_does():
+    # NumberCollector skips Mesa's deep copy of each value: the rows must be Mesa's, value for
+    # value and type for type (ints stay ints), and the collection times too
+    models = [ForagingModel(policy="boltzmann", runs=2, steps_per_run=120, rng=5) for _ in "ab"]
+    reporters, tables = models[1].datacollector.model_reporters, models[1].datacollector.tables
+    models[1].datacollector = mesas = mesa.DataCollector(
+        model_reporters=reporters, tables={name: list(table) for name, table in tables.items()}
+    )
+    mesas.collect(models[1])  # the first row, as the model's own collector took it
+    for _ in range(200):  # past the first run's end
+        models[0].step()
+        models[1].step()
+    ours = models[0].datacollector
+    assert len(mesas.model_vars["run"]) == 201 and mesas.model_vars["run"][-1] == 2
+    for name, values in mesas.model_vars.items():
+        assert [type(v) for v in ours.model_vars[name]] == [type(v) for v in values], name
+    assert ours._collection_steps == mesas._collection_steps
+    assert ours.get_model_vars_dataframe().equals(mesas.get_model_vars_dataframe())
+
+
+def test_the_models_collector_takes_only_reporters_whose_values_it_need_not_copy():
+    with pytest.raises(TypeError, match="'pucks'"):
+        NumberCollector(model_reporters={"pucks": ["pucks_home", []]})
+    with pytest.raises(TypeError, match="'lengths'"):
+        NumberCollector(model_reporters={"lengths": len})  # a builtin, not a function
+    collector = NumberCollector(model_reporters={"missing": "no_such_attribute"})
+    with pytest.raises(AttributeError, match="no_such_attribute"):  # Mesa's check, first
+        collector.collect(ForagingModel(runs=1, steps_per_run=5))
 
 
 def test_batch_run_with_two_processes_on_the_model_as_it_is():
