@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import gc
+import itertools
+import re
 import threading
 import time
 import weakref
@@ -371,6 +373,21 @@ def test_charts_show_the_latest_values() -> None:
     assert len(xs) <= 100 and xs[0] == 0 and xs[-1] == 500
 
 
+@pytest.mark.parametrize("rising", [True, False])
+def test_a_panels_line_turns_where_the_series_does(rising: bool) -> None:
+    """charts.panel drops the points inside a level stretch, and only those: a staircase's line
+    is level along each stair and climbs (or falls) within a pixel or two where it steps."""
+    steps = np.arange(0, 501, dtype=float)
+    stairs = steps // 50 if rising else 10 - steps // 50
+    svg = charts.panel(300, 120, steps, stairs, (0, 500), "pucks", "red", integer=True)
+    found = re.search(r'<polyline points="([^"]*)"', svg)
+    assert found
+    points = [tuple(map(int, p.split(","))) for p in found.group(1).split()]
+    assert len(points) == 2 * len(np.unique(stairs)) - 1  # each stair's ends; the last is 1 step
+    for (xa, ya), (xb, yb) in itertools.pairwise(points):
+        assert xb >= xa and (ya == yb or xb - xa <= 2), ((xa, ya), (xb, yb))
+
+
 def test_a_chart_dots_each_panels_latest_value_and_every_run_while_few() -> None:
     """The step-by-step chart dots only each panel's latest value (its line has hundreds of
     points); the learning chart dots every finished run while there are at most 60."""
@@ -505,11 +522,12 @@ def test_timings_count_frames_a_second_between_the_first_and_the_last() -> None:
     second, and as many times the steps a frame advanced after the first."""
     from collections import deque
 
-    t = Timings()
-    for steps in (7, 10, 10, 30, 30):
-        t.add(0.002, 0.004, 0.001, steps)
-    t.sent = deque([10.0, 10.5, 11.0, 11.5, 12.0])  # when each was sent
-    assert t.summary().startswith("server: 2.0 frames/s · 40 steps/s · per frame")
+    for start in (1.0, 10.0, 1234.25):  # whatever the clock's origin
+        t = Timings()
+        for steps in (7, 10, 10, 30, 30):
+            t.add(0.002, 0.004, 0.001, steps)
+        t.sent = deque(start + k * 0.5 for k in range(5))  # when each was sent
+        assert t.summary().startswith("server: 2.0 frames/s · 40 steps/s · per frame"), start
 
 
 def test_settings_validation() -> None:

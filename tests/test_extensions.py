@@ -13,6 +13,7 @@ import pandas as pd
 import pytest
 
 from swarm_forage.agents.policies import REGISTRY, unregister
+from swarm_forage.errors import UsageError
 from swarm_forage.experiments import plugins
 from swarm_forage.experiments.protocol import SetTask, run_task
 from swarm_forage.experiments.sweeps import export_frame, sweep
@@ -112,6 +113,25 @@ def plugin_file(tmp_path: Path) -> Path:
     path = tmp_path / "my_policies.py"
     path.write_text(PLUGIN)
     return path
+
+
+def test_a_plugin_is_a_module_name_or_a_python_file(tmp_path, monkeypatch):
+    """plugins.load_plugin: a name without ".py" is a module on the import path (imported
+    once); a ".py" name is a file, and a missing one is said to be a missing file."""
+    (tmp_path / "lab_plugin_for_test.py").write_text("IMPORTS = []\nIMPORTS.append(1)\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.chdir(tmp_path / "..")  # not where the module lies: found by its name
+    try:
+        module = plugins.load_plugin("lab_plugin_for_test")
+        assert module.__name__ == "lab_plugin_for_test" and module.IMPORTS == [1]
+        assert plugins.load_plugin("lab_plugin_for_test") is module and module.IMPORTS == [1]
+    finally:
+        plugins._LOADED.pop("lab_plugin_for_test", None)
+        sys.modules.pop("lab_plugin_for_test", None)
+    with pytest.raises(UsageError, match="plugin no_such_lab_module failed to import"):
+        plugins.load_plugin("no_such_lab_module")
+    with pytest.raises(UsageError, match=r"plugin file no_such_file\.py not found"):
+        plugins.load_plugin("no_such_file.py")
 
 
 def test_an_own_policy_with_its_own_parameter_passes_check_policy(plugin_file):

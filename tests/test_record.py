@@ -306,3 +306,43 @@ def test_a_run_far_into_the_set_is_reached_by_computing_the_runs_before_it() -> 
     again = digest(Plan(many, seed=2, runs=(299,), every=1, cell=4))
     assert far == again
     assert far != digest(Plan(many, seed=2, runs=(298,), every=1, cell=4))
+
+
+def test_the_table_figure_draws_a_policy_of_one_set_and_keeps_every_panel_on_the_page(
+    tmp_path, monkeypatch
+) -> None:
+    """figures.table1_figure: a policy measured on one set has no confidence interval (NaN):
+    its mean is drawn without an error bar. Every panel, and the legend under them, lies on
+    the page, the legend below the panels."""
+    from swarm_forage.experiments import figures
+    from swarm_forage.model.metrics import get_metric, table_metrics
+
+    saved = []
+
+    class Kept(figures.Figure):
+        def savefig(self, fname, *, dpi, **kwargs):
+            saved.append(self)
+            return super().savefig(fname, dpi=dpi, **kwargs)
+
+    monkeypatch.setattr(figures, "Figure", Kept)
+    table = pd.DataFrame({"policy": ["random", "greedy", "fifo-list"]})
+    for k, name in enumerate(table_metrics()):
+        table[f"{name}_mean"] = [2.0 + k, 3.0 + k, 4.0 + k]
+        table[f"{name}_ci95"] = [0.5, np.nan, 0.25]  # greedy: one set
+        table[f"paper_{get_metric(name).reference}"] = [2.5, 3.5, 4.5]
+    figures.table1_figure(table, tmp_path / "table1.png")
+    assert (tmp_path / "table1.png").stat().st_size > 0
+    [fig] = saved
+    fig.canvas.draw()
+    page = fig.bbox
+    panels = [ax for ax in fig.axes if ax.get_xlabel()]
+    assert len(panels) == len(table_metrics())
+    for ax in panels:
+        box = ax.get_tightbbox()
+        assert page.x0 <= box.x0 and box.x1 <= page.x1 and page.y0 <= box.y0, ax.get_xlabel()
+        bars = [c for c in ax.collections if type(c).__name__ == "LineCollection"]
+        widths = [abs(seg[1][0] - seg[0][0]) for seg in bars[0].get_segments()]
+        assert widths == pytest.approx([1.0, 0.0, 0.5]), ax.get_xlabel()  # 2 x the CI
+    [legend] = fig.legends
+    key = legend.get_window_extent()
+    assert page.y0 <= key.y0 and key.y1 <= min(ax.get_tightbbox().y0 for ax in panels)

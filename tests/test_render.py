@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -149,7 +151,10 @@ def test_a_scene_of_a_running_set_shows_its_tabu_list():
     assert np.nansum(tabu.values) == len(listed)
     x, z, _ = listed[0]
     scene = Scene(model.sim, model.engine, cell=10)
+    assert scene.overlay(model.sim, View()) is None  # "none": the floor alone
     frame, shown = scene.arena(model.sim, View("tabu", 2))
+    assert shown is not None and np.nansum(shown.values) == len(listed)
+    assert (shown.low, shown.high) != (None, None)  # scaled: the colour bar shares it
     if model.sim.floor.occupant[x, z] < 0 and not model.sim.floor.puck[x, z]:
         colours, _ = scene.renderer.overlay_colours(shown)
         corner = frame[scene.renderer.pixel(x, z, 0.02, 0.02)]
@@ -182,10 +187,12 @@ def test_stacked_pictures_sit_one_below_the_other_gap_apart_on_paper():
     """picture.stack: the parts top to bottom, left-aligned, ``gap`` pixels between each two
     (none above the first or below the last), paper wherever no part is."""
     rng = np.random.default_rng(1)
-    parts = [rng.integers(0, 200, (h, w, 3), dtype=np.uint8) for h, w in ((5, 9), (3, 4), (6, 7))]
-    for gap in (0, 4):
+    every = [rng.integers(0, 200, (h, w, 3), dtype=np.uint8) for h, w in ((5, 9), (3, 4), (6, 7))]
+    for count, gap in itertools.product((1, 2, 3), (0, 4)):
+        parts = every[:count]
         out = picture.stack(parts, gap=gap)
-        assert out.shape == (5 + 3 + 6 + 2 * gap, 9, 3)
+        width = max(p.shape[1] for p in parts)
+        assert out.shape == (sum(p.shape[0] for p in parts) + (count - 1) * gap, width, 3)
         y = 0
         for part in parts:
             h, w = part.shape[:2]
@@ -342,6 +349,15 @@ def test_the_legends_swatches_are_round_dots_in_each_colour():
         assert dot.shape[0] == dot.shape[1] > len(np.flatnonzero(inside.any(axis=1))), colour
         assert (dot == dot[::-1]).all() and (dot == dot[:, ::-1]).all(), colour
         assert 0.6 < dot.mean() < 0.95, colour  # a disc: about pi / 4 of its square
+        box = (
+            slice(around[0].start + rows[0], around[0].start + rows[-1] + 1),
+            slice(around[1].start + cols[0], around[1].start + cols[-1] + 1),
+        )
+        rim = (key[box] == OUTLINE).all(axis=-1)
+        assert rim.any() and (rim == rim[::-1]).all() and (rim == rim[:, ::-1]).all(), colour
+        # its name: ink in the dot's rows, starting a few pixels right of the dot
+        band = (key[box[0], box[1].stop :] != picture.PAPER).any(axis=-1).any(axis=0)
+        assert 2 <= np.flatnonzero(band)[0] <= 8, colour
 
 
 @pytest.mark.parametrize("multiple", [2, 4, 16])
@@ -378,3 +394,21 @@ def test_text_clipped_at_the_top_left_edge_shows_the_part_of_it_inside_the_image
         shown = clipped[: 40 - 10 + dy, : 80 - 20 + dx]
         assert np.array_equal(shown, whole[10 - dy :, 20 - dx :]), (dx, dy)
         assert (shown < 255).any()  # something of it is drawn
+
+
+def test_images_are_encoded_in_the_format_asked_for():
+    """picture.encode: PNG when asked for PNG; WebP when asked for WebP, where Pillow has it."""
+    image = np.random.default_rng(3).integers(0, 255, (12, 20, 3), dtype=np.uint8)
+    png = picture.encode(image, "png")
+    assert png.startswith(b"\x89PNG\r\n\x1a\n")
+    webp = picture.encode(image, "webp")
+    if picture.image_format("webp") == "webp":
+        assert webp[:4] == b"RIFF" and webp[8:12] == b"WEBP"
+    else:
+        assert webp.startswith(b"\x89PNG")
+    import io
+
+    from PIL import Image
+
+    for data in (png, webp):  # lossless, either way
+        assert np.array_equal(np.asarray(Image.open(io.BytesIO(data)).convert("RGB")), image)

@@ -514,3 +514,35 @@ def test_a_gauge_settles_where_the_last_quarter_of_each_set_puts_it():
     assert out["gauge_fifo-list_settles_within"] is True
     assert _settling(world, (2.6, 3.0))["gauge_fifo-list_settles_within"] is False
     assert not any(k.startswith("gauge_greedy") for k in out)
+
+
+def test_the_summary_gives_each_worlds_taus_but_their_mean_and_its_random_search_line():
+    """score.summary_lines: for each of the ``top`` best worlds, its findings held, the tau of
+    every reference column in the table's order (their mean is not one), the median log
+    ratio, the world and its measures; then, indented, its line on random search."""
+    from swarm_forage.experiments.score import beat_random_line, summary_lines
+
+    row = {
+        "world": "calibrated",
+        "measures": "area",
+        "findings_held": 5,
+        "findings": 6,
+        "tau_pucks_home": 1 / 3,
+        "tau_collisions": 1.0,
+        "tau_mean": 0.5,
+        "tau_exploration": -0.2,
+        "log_ratio_median": 0.456,
+        "beat_random": True,
+        "beat_random_of": 8,
+        "beat_random_pucks": 8,
+        "beat_random_missed": "",
+    }
+    table = pd.DataFrame([row, {**row, "world": "literal", "findings_held": 2}])
+    lines = summary_lines(table)
+    assert lines[0] == (
+        "5/6 held, tau pucks_home +0.33, collisions +1.00, exploration -0.20, median |log ratio|"
+        " 0.46: calibrated [area]"
+    )
+    assert lines[1] == "  " + beat_random_line(row)
+    assert len(lines) == 4 and lines[2].startswith("2/6 held") and "literal" in lines[2]
+    assert summary_lines(table, top=1) == lines[:2]

@@ -181,6 +181,29 @@ def test_sets_too_large_to_hold_on_several_workers_are_refused(tmp_path, capsys,
     one_line_error(capsys, [*args, "--workers", "2", "--out", str(tmp_path)], "--workers 1")
 
 
+def test_the_memory_available_is_counted_in_bytes_from_meminfo_or_the_free_pages(monkeypatch):
+    """reproduce._available_memory: Linux's MemAvailable (kB in /proc/meminfo) in bytes, which
+    lies between the free memory and all of it; where /proc/meminfo cannot be read, the free
+    pages' bytes."""
+    import builtins
+
+    import swarm_forage.experiments.reproduce as rep
+
+    page = os.sysconf("SC_PAGE_SIZE")
+    free, total = os.sysconf("SC_AVPHYS_PAGES") * page, os.sysconf("SC_PHYS_PAGES") * page
+    available = rep._available_memory()
+    assert free // 2 <= available <= total and available % 1024 == 0
+    real_open = builtins.open
+
+    def no_meminfo(path, *args, **kwargs):
+        if str(path) == "/proc/meminfo":
+            raise PermissionError(path)
+        return real_open(path, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "open", no_meminfo)
+    assert abs(rep._available_memory() - free) <= total // 10  # the free pages, moments apart
+
+
 @pytest.mark.parametrize("workers", [2, 3])
 def test_the_memory_check_holds_two_sets_a_worker_and_one_more(tmp_path, monkeypatch, workers):
     """reproduce's check, with several workers: about two sets a worker in flight, and one
