@@ -51,8 +51,8 @@ from swarm_forage.model.state import COLLISIONS, PUCKS_HOME, ROUND, RUN_STEP, SE
 
 
 class NumberCollector(mesa.DataCollector):
-    """Mesa's DataCollector for model reporters that give numbers: attribute names or
-    functions of the model.
+    """Mesa's DataCollector for model reporters that give numbers (attribute names or
+    functions of the model) and tables; no agent reporters.
 
     Mesa deep-copies each value it collects, in case a reporter returns something that changes
     later; a number cannot, and those copies were a third of the Mesa driver's time. The first
@@ -60,11 +60,15 @@ class NumberCollector(mesa.DataCollector):
     frames are Mesa's.
     """
 
-    def __init__(self, model_reporters: dict[str, str | Callable[[Any], Any]], **kw: Any) -> None:
+    def __init__(
+        self,
+        model_reporters: dict[str, str | Callable[[Any], Any]],
+        tables: dict[str, list[str]] | None = None,
+    ) -> None:
         for name, reporter in model_reporters.items():
             if not isinstance(reporter, str | FunctionType):
                 raise TypeError(f"reporter {name!r}: an attribute name or a function of the model")
-        super().__init__(model_reporters=model_reporters, **kw)
+        super().__init__(model_reporters=model_reporters, tables=tables)
 
     def collect(self, model: mesa.Model) -> None:
         if not self._validated:
