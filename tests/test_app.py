@@ -388,6 +388,33 @@ def test_a_panels_line_turns_where_the_series_does(rising: bool) -> None:
         assert xb >= xa and (ya == yb or xb - xa <= 2), ((xa, ya), (xb, yb))
 
 
+def test_a_panels_line_keeps_a_peak_of_one_sample() -> None:
+    """charts.panel keeps every point whose value differs from either neighbour's: a spike one
+    sample wide (both neighbours differ) is drawn, up to its top."""
+    x = np.arange(20, dtype=float)
+    y = np.zeros(20)
+    y[9] = 4.0
+    svg = charts.panel(300, 120, x, y, (0.0, 19.0), "t", "red")
+    found = re.search(r'<polyline points="([^"]*)"', svg)
+    assert found
+    points = [tuple(map(int, p.split(","))) for p in found.group(1).split()]
+    assert len(points) == 5  # the start, the foot before, the peak, the foot after, the end
+    peak = min(points, key=lambda p: p[1])
+    assert peak == points[2] and peak[1] < points[0][1]
+
+
+def test_a_panel_over_a_range_of_one_value_draws_at_its_left_edge() -> None:
+    """charts.panel with an empty x range (lo == hi, as computed values: equal, not the same
+    object): the points sit at the plot's left edge, inside the panel, not at NaN."""
+    lo, hi = float(np.float64(3.0)), float(np.sqrt(9.0))
+    assert lo == hi and lo is not hi
+    svg = charts.panel(300, 120, np.array([3.0, 3.0]), np.array([1.0, 2.0]), (lo, hi), "t", "red")
+    found = re.search(r'<polyline points="([^"]*)"', svg)
+    assert found
+    xs = {int(p.split(",")[0]) for p in found.group(1).split()}
+    assert xs == {charts.LEFT}
+
+
 def test_a_chart_dots_each_panels_latest_value_and_every_run_while_few() -> None:
     """The step-by-step chart dots only each panel's latest value (its line has hundreds of
     points); the learning chart dots every finished run while there are at most 60."""

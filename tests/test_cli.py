@@ -301,3 +301,19 @@ def test_reproduces_defaults_are_the_papers_protocol_as_the_readme_gives_it():
     sets, runs, steps = map(int, found.groups())
     assert (FULL["sets"], FULL["runs"], FULL["steps_per_run"]) == (sets, runs, steps)
     assert (sets, runs, steps) == (10, 40, 30_000)
+
+
+@pytest.mark.parametrize("runs", [2, 13, 20, 23])
+def test_a_run_shows_every_run_of_a_short_set_once_and_the_ends_of_a_long_one(tmp_path, runs):
+    """runner.run_set's table: every run of a set of up to 2 x SHOWN runs, each once; else the
+    first and the last SHOWN runs (runs.csv has them all)."""
+    from swarm_forage.experiments.runner import SHOWN, run_set
+
+    params = {"policy": "greedy", "runs": runs, "steps_per_run": 20}
+    rows, out = run_set(params, 3, out=tmp_path / "out")
+    if runs <= 2 * SHOWN:
+        expected = list(range(1, runs + 1))
+    else:
+        expected = [*range(1, SHOWN + 1), *range(runs - SHOWN + 1, runs + 1)]
+    assert rows["run"].tolist() == expected and rows.attrs["runs"] == runs
+    assert pd.read_csv(out / "runs.csv")["run"].tolist() == list(range(1, runs + 1))

@@ -733,3 +733,21 @@ def test_run_tasks_keeps_at_most_two_items_a_worker_in_flight_and_starts_them_in
     assert done == {k: k + 1 for k in items}
     assert submitted == items  # in the order given
     assert most[0] <= 2 * 3
+
+
+@pytest.mark.parametrize(("first", "then"), [("kernel", "mesa"), ("mesa", "kernel")])
+def test_a_store_of_one_engine_refuses_the_other_engines_sweep_unless_forced(tmp_path, first, then):
+    """Store.claim: a folder holding one engine's results refuses the same sweep on the other
+    engine, whichever the two are, before writing anything; with force it takes it."""
+    from swarm_forage.experiments.store import Store, StoreError
+
+    meta = {"sweep_hash": "ab" * 20, "name": "tiny", "engine": first}
+    (tmp_path / "out").mkdir()
+    store = Store(tmp_path / "out")
+    store.claim(meta)
+    store.claim(meta)  # the same sweep on the same engine: its own folder
+    with pytest.raises(StoreError, match=f"results of the '{first}' engine, not '{then}'"):
+        store.claim({**meta, "engine": then})
+    assert store.meta()["engine"] == first
+    store.claim({**meta, "engine": then}, force=True)
+    store.close()
