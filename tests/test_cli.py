@@ -317,3 +317,60 @@ def test_a_run_shows_every_run_of_a_short_set_once_and_the_ends_of_a_long_one(tm
         expected = [*range(1, SHOWN + 1), *range(runs - SHOWN + 1, runs + 1)]
     assert rows["run"].tolist() == expected and rows.attrs["runs"] == runs
     assert pd.read_csv(out / "runs.csv")["run"].tolist() == list(range(1, runs + 1))
+
+
+def test_table_i_in_markdown_writes_means_with_their_ci_and_fractions_as_percentages():
+    """tables.table1_markdown: a count to two decimals with its 95% CI (none for one set), a
+    fraction as a percentage to one decimal; a missing mean is a dash."""
+    from swarm_forage.experiments.tables import table1_markdown
+
+    row = {"policy": "greedy", "sets": 2, "runs": 40}
+    row |= {"pucks_home_mean": 3.25, "pucks_home_ci95": 0.5, "paper_pucks_home": 2.8}
+    row |= {"collisions_mean": 12.0, "collisions_ci95": float("nan"), "paper_collisions": 30.0}
+    row |= {"explored_states_mean": 0.4567, "explored_states_ci95": 0.01}
+    row |= {"paper_exploration": float("nan")}
+    text = table1_markdown(pd.DataFrame([row]))
+    line = next(x for x in text.splitlines() if x.startswith("| greedy"))
+    cells = [c.strip() for c in line.strip("|").split("|")]
+    assert cells == ["greedy", "3.25 ± 0.50", "2.80", "12.00", "30.00", "45.7 ± 1.0%", "-"]
+
+
+def test_a_seed_is_a_whole_number_from_0_to_the_largest_numpy_takes():
+    from swarm_forage.errors import UsageError
+    from swarm_forage.experiments.protocol import check_seed
+    from swarm_forage.model.declarations import MAX_SEED
+
+    assert MAX_SEED == 2**63 - 1
+    assert check_seed(0) == 0 and check_seed(MAX_SEED) == MAX_SEED
+    for bad in (-1, MAX_SEED + 1, True, 1.0):
+        with pytest.raises(
+            UsageError, match=r"--seed .* must be a whole number in \[0, 2\*\*63 - 1\]"
+        ):
+            check_seed(bad)
+
+
+def test_reproduce_asks_for_disk_room_for_its_results_twice(tmp_path, monkeypatch):
+    """reproduce: room for the sets' rows twice (the store and runs.csv), refused before any
+    work where the disk has less."""
+    import shutil
+
+    import swarm_forage.experiments.output as output
+    import swarm_forage.experiments.reproduce as rep
+    from swarm_forage.errors import UsageError
+    from swarm_forage.experiments.protocol import SetTask, row_sizes
+    from swarm_forage.model.scenario import ForagingScenario
+
+    scenario = ForagingScenario(policy="greedy", runs=500, steps_per_run=100)
+    tasks = [SetTask(scenario.params(), k, k, "kernel") for k in range(1, 4)]
+    line, _ = row_sizes(tasks[0])
+    needed = 2 * line * 500 * 3
+    usage = shutil.disk_usage(tmp_path)
+    for free, fits in ((needed, True), (needed - 1, False)):
+        monkeypatch.setattr(
+            output.shutil, "disk_usage", lambda _, free=free: usage._replace(free=free)
+        )
+        if fits:
+            rep._check_size(tmp_path, tasks, 1)
+        else:
+            with pytest.raises(UsageError, match="would take about"):
+                rep._check_size(tmp_path, tasks, 1)

@@ -24,6 +24,7 @@ from swarm_forage.envs import foraging_v0
 from swarm_forage.envs.policy_agent import PolicyAgent
 from swarm_forage.envs.single import SingleRobotEnv
 from swarm_forage.errors import UsageError
+from swarm_forage.model.state import ROUND
 from swarm_forage.visualization.render import Renderer
 
 MODES = [
@@ -117,6 +118,17 @@ def test_gymnasium_check_env_on_the_single_robot_env():
         check_env(gymnasium.make("swarm_forage/SingleRobot-v0", others="greedy").unwrapped)
         local = {"others": "adaptive-pursuit", "observation": "local"}
         check_env(gymnasium.make("swarm_forage/SingleRobot-v0", **local).unwrapped)
+
+
+def test_the_single_robot_envs_generator_is_its_swarms_to_read_and_to_set():
+    """SingleRobotEnv.np_random: the AEC env's one Generator, which the other robots draw
+    from too; setting it (as Gymnasium's wrappers may) sets it there."""
+    env = SingleRobotEnv(others="greedy", steps_per_run=50)
+    env.reset(seed=4)
+    assert isinstance(env.np_random, np.random.Generator) and env.np_random is env.aec.np_random
+    mine = np.random.default_rng(9)
+    env.np_random = mine
+    assert env.np_random is mine and env.aec.np_random is mine
 
 
 def test_the_single_robot_envs_others_learn_and_are_fresh_after_a_seed():
@@ -235,8 +247,9 @@ def test_bad_actions_and_calls_out_of_order_get_one_clear_sentence():
     ]:
         with pytest.raises(UsageError, match=f"^{agent}'s action {says}"):
             env.step(bad)
-    env.step(np.int32(2))  # numpy integers and 0-d arrays are fine
+    env.step(np.int32(2))  # numpy integers, 0-d arrays and arrays of one are fine
     env.step(np.array(3))
+    env.step(np.array([1], dtype=np.uint8))  # as a MultiDiscrete space's sample gives it
     for _agent in env.agent_iter():
         _, _, terminated, truncated, _ = env.last()
         if terminated or truncated:
@@ -353,6 +366,21 @@ def test_only_human_mode_prints_and_it_prints_the_map_at_reset(make, capsys):
             assert printed == f"{task.text()}\n" if alone else "carrying a puck" in printed
         else:
             assert printed == "", mode
+
+
+def test_a_round_closes_after_its_last_robot_however_large_the_swarm():
+    """The AEC env closes a round (the clock ticks) after the round's last robot has moved,
+    for a swarm of any size: 260 robots, 3 rounds, each robot stepped 3 times and then once
+    with None."""
+    env = foraging_v0.env(robots=260, max_cycles=3)
+    env.reset(seed=1)
+    moves = dict.fromkeys(env.agents, 0)
+    for agent in env.agent_iter(max_iter=2000):
+        *_, terminated, truncated, _ = env.last()
+        moves[agent] += 1
+        env.step(None if terminated or truncated else 0)
+    assert set(moves.values()) == {3 + 1}
+    assert int(env.task.sim.floor.clock[ROUND]) == 3
 
 
 @pytest.mark.parametrize("move_steps", [1, 3])

@@ -412,3 +412,17 @@ def test_images_are_encoded_in_the_format_asked_for():
 
     for data in (png, webp):  # lossless, either way
         assert np.array_equal(np.asarray(Image.open(io.BytesIO(data)).convert("RGB")), image)
+
+
+def test_the_legends_entries_share_a_row_while_they_fit_its_width():
+    """picture's colour key: its entries in turn, along a row, a new row only for one that does
+    not fit: all five in one row of a wide card, more rows in a narrow one."""
+    tops = {}
+    for width in (900, 200):
+        key = picture.card(["a card"], width, legend=True)
+        tops[width] = [
+            int(np.flatnonzero((key == colour).all(axis=-1).any(axis=1))[0])
+            for colour in [*MODE_COLOURS.values(), PUCK]
+        ]
+    assert len(set(tops[900])) == 1
+    assert 1 < len(set(tops[200])) < 5 and tops[200] == sorted(tops[200])

@@ -509,7 +509,7 @@ def test_an_output_folder_that_is_a_file_or_unwritable_is_refused(tmp_path, caps
 def test_a_changed_sweep_file_over_old_results_is_refused_unless_forced(tmp_path, capsys):
     spec, out = write(tmp_path, TINY), tmp_path / "out"
     assert main(["sweep", str(spec), "--out", str(out), "--workers", "1"]) == 0
-    capsys.readouterr()
+    assert "4 tasks (2 combinations x 2 seeds), 0 already stored" in capsys.readouterr().err
     spec.write_text(TINY + "\n# a comment does not change the sweep\n")
     assert main(["sweep", str(spec), "--out", str(out), "--workers", "1"]) == 0
     assert "4 already stored, 0 to run" in capsys.readouterr().err
