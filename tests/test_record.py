@@ -192,13 +192,9 @@ def test_a_set_where_nothing_happens_still_writes_its_event_log_beside_the_traje
     assert (out / "trajectory.png").exists()
 
 
-def test_every_line_of_the_trajectory_figure_is_at_least_a_pixel_wide(tmp_path, monkeypatch):
-    """figures' rule: a line thinner than a pixel at the saved resolution fades out (the home's
-    outline, the rings of the puck cells, the panels' frames)."""
-    from matplotlib.collections import Collection
-    from matplotlib.lines import Line2D
-    from matplotlib.patches import Patch
-
+@pytest.fixture
+def saved_figures(monkeypatch) -> list:
+    """The figures ``experiments.figures`` saves, with their dpi, kept for a test to inspect."""
     from swarm_forage.experiments import figures
 
     saved = []
@@ -209,9 +205,21 @@ def test_every_line_of_the_trajectory_figure_is_at_least_a_pixel_wide(tmp_path, 
             return super().savefig(fname, dpi=dpi, **kwargs)
 
     monkeypatch.setattr(figures, "Figure", Kept)
+    return saved
+
+
+def test_every_line_of_the_trajectory_figure_is_at_least_a_pixel_wide(tmp_path, saved_figures):
+    """figures' rule: a line thinner than a pixel at the saved resolution fades out (the home's
+    outline, the rings of the puck cells, the panels' frames)."""
+    from matplotlib.collections import Collection
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    from swarm_forage.experiments import figures
+
     seen = observe_set(ForagingScenario(policy="greedy", runs=2, steps_per_run=400), 5)
     figures.trajectory_figure(seen, "greedy", tmp_path / "trajectory.png")
-    [(fig, dpi)] = saved
+    [(fig, dpi)] = saved_figures
     widths = []  # (what, points) of every line that is drawn
     for artist in fig.findobj(lambda a: a.get_visible()):
         if isinstance(artist, Line2D) and artist.get_linestyle() not in ("None", " ", ""):
@@ -227,7 +235,7 @@ def test_every_line_of_the_trajectory_figure_is_at_least_a_pixel_wide(tmp_path, 
 
 
 def test_the_trajectory_figure_draws_each_cell_centred_on_its_coordinates(
-    tmp_path, monkeypatch
+    tmp_path, saved_figures
 ) -> None:
     """figures.trajectory_figure: every panel spans the arena cell for cell, cell (x, z) over
     x - 0.5 to x + 0.5 and z - 0.5 to z + 0.5, so that the puck rings, drawn at the puck cells'
@@ -236,17 +244,9 @@ def test_the_trajectory_figure_draws_each_cell_centred_on_its_coordinates(
 
     from swarm_forage.experiments import figures
 
-    saved = []
-
-    class Kept(figures.Figure):
-        def savefig(self, fname, *, dpi, **kwargs):
-            saved.append(self)
-            return super().savefig(fname, dpi=dpi, **kwargs)
-
-    monkeypatch.setattr(figures, "Figure", Kept)
     seen = observe_set(ForagingScenario(policy="greedy", runs=1, steps_per_run=200), 5)
     figures.trajectory_figure(seen, "greedy", tmp_path / "trajectory.png")
-    [fig] = saved
+    [(fig, _)] = saved_figures
     width, height = seen.obstacle.shape
     panels = [ax for ax in fig.axes if ax.images]
     assert len(panels) == 6  # four modes, two max-Q maps
@@ -309,7 +309,7 @@ def test_a_run_far_into_the_set_is_reached_by_computing_the_runs_before_it() -> 
 
 
 def test_the_table_figure_draws_a_policy_of_one_set_and_keeps_every_panel_on_the_page(
-    tmp_path, monkeypatch
+    tmp_path, saved_figures
 ) -> None:
     """figures.table1_figure: a policy measured on one set has no confidence interval (NaN):
     its mean is drawn without an error bar. Every panel, and the legend under them, lies on
@@ -317,14 +317,6 @@ def test_the_table_figure_draws_a_policy_of_one_set_and_keeps_every_panel_on_the
     from swarm_forage.experiments import figures
     from swarm_forage.model.metrics import get_metric, table_metrics
 
-    saved = []
-
-    class Kept(figures.Figure):
-        def savefig(self, fname, *, dpi, **kwargs):
-            saved.append(self)
-            return super().savefig(fname, dpi=dpi, **kwargs)
-
-    monkeypatch.setattr(figures, "Figure", Kept)
     table = pd.DataFrame({"policy": ["random", "greedy", "fifo-list"]})
     for k, name in enumerate(table_metrics()):
         table[f"{name}_mean"] = [2.0 + k, 3.0 + k, 4.0 + k]
@@ -332,7 +324,7 @@ def test_the_table_figure_draws_a_policy_of_one_set_and_keeps_every_panel_on_the
         table[f"paper_{get_metric(name).reference}"] = [2.5, 3.5, 4.5]
     figures.table1_figure(table, tmp_path / "table1.png")
     assert (tmp_path / "table1.png").stat().st_size > 0
-    [fig] = saved
+    [(fig, _)] = saved_figures
     fig.canvas.draw()
     page = fig.bbox
     panels = [ax for ax in fig.axes if ax.get_xlabel()]
