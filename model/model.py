@@ -149,7 +149,7 @@ class ForagingModel(mesa.Model):
             },
             tables={"runs": ["run", *metric_names()]},
         )
-        self._now: list[float] = []  # every metric's value at the last collection
+        self._now = [0.0] * len(METRICS)  # every metric's value at the last collection
         self._start_run()
         if collect_steps:
             self._collect()
