@@ -195,6 +195,19 @@ def test_fifo_list_skips_listed_states_and_falls_back_to_greedy():
     assert FifoList.listed_states(s.memory)[0] == target(rules.SOUTH)
 
 
+def test_fifo_list_masks_exactly_the_listed_actions_each_alone():
+    """FIFO-list's tabu mask: each action's resulting state, listed alone, masks that action
+    and no other (the next best is chosen, whichever action it is)."""
+    for listed in (rules.NORTH, rules.SOUTH, rules.EAST, rules.WEST):
+        s = Setup(FifoList)
+        values = np.array([1.0, 2.0, 3.0, 4.0])
+        values[listed], values[(listed + 1) % 4] = 9.0, 8.0  # listed best, the next after
+        s.q[X, Z, G] = values
+        assert s.choose() == listed
+        remember(s.memory, *target(listed))
+        assert {s.choose() for _ in range(20)} == {(listed + 1) % 4}, listed
+
+
 def test_fifo_list_treats_a_blocked_move_as_staying_put():
     s = Setup(FifoList)
     s.q[X, Z, G] = [4.0, 1.0, 3.0, 2.0]
@@ -433,3 +446,14 @@ def test_a_paper_policy_on_its_own_engine_runs_the_set_the_shared_engine_runs(mo
     monkeypatch.setenv("SWARM_FORAGE_ENGINES", "fastest")
     with pytest.raises(ValueError, match="SWARM_FORAGE_ENGINES='fastest' is not one of shared"):
         engine("fifo-list")
+
+
+def test_fifo_lists_sizes_may_start_and_shrink_to_nothing():
+    """FIFO-list's N0 and N min are declared from 0: a list that starts empty (N0 = 0) and may
+    stay so is a scenario; a negative size is refused."""
+    from swarm_forage.model.scenario import ForagingScenario
+
+    scenario = ForagingScenario(policy="fifo-list", n0=0, n_min=0, runs=1, steps_per_run=50)
+    assert (scenario.n0, scenario.n_min) == (0, 0)
+    with pytest.raises(ValueError, match="n0"):
+        ForagingScenario(policy="fifo-list", n0=-1, n_min=0)
