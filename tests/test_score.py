@@ -546,3 +546,20 @@ def test_the_summary_gives_each_worlds_taus_but_their_mean_and_its_random_search
     assert lines[1] == "  " + beat_random_line(row)
     assert len(lines) == 4 and lines[2].startswith("2/6 held") and "literal" in lines[2]
     assert summary_lines(table, top=1) == lines[:2]
+
+
+def test_a_claims_leader_is_judged_against_the_other_policies_not_itself():
+    """score._judge: a finding "P has the most X" compares P's sets with every other policy's,
+    never with its own, whichever string object names P (names are read from files)."""
+    from swarm_forage.experiments.score import Finding, _judge
+
+    per_set = {
+        "greedy": pd.DataFrame({"pucks_home": [9.0, 9.5, 9.2, 9.8]}),
+        "random": pd.DataFrame({"pucks_home": [3.0, 3.5, 2.5, 3.2]}),
+    }
+    reference = pd.DataFrame({"pucks_home": [2.8, 1.0]}, index=["greedy", "random"])
+    named = "".join(["gree", "dy"])  # equal to "greedy", another object
+    assert named == "greedy" and named is not next(iter(per_set))
+    claim = Finding("pucks_home", named, True)
+    row = _judge(per_set, reference, list(per_set), [claim], {"pucks_home": "pucks_home"}, 0.05)
+    assert row[f"held_{claim.key}"] and row["findings_held"] == 1
