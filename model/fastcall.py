@@ -79,9 +79,14 @@ def direct(dispatcher: Any, *args: Any) -> Callable[..., Any]:
     Only for later arguments of exactly these types: the environment's own records, which
     never change type. Compiles (or loads from numba's cache) once.
     """
+    return _compiled(dispatcher, args).entry_point
+
+
+def _compiled(dispatcher: Any, args: tuple) -> Any:
+    """``dispatcher``'s compiled code (numba's compile result) for the types of ``args``."""
     signature = tuple(numba.typeof(a) for a in args)
     dispatcher.compile(signature)
-    return dispatcher.overloads[signature].entry_point
+    return dispatcher.overloads[signature]
 
 
 # --- calls on arguments held in native form ---------------------------------------------------
@@ -158,10 +163,8 @@ class Pinned:
     """
 
     def __init__(self, dispatcher: Any, *args: Any) -> None:
-        signature = tuple(numba.typeof(a) for a in args)
-        dispatcher.compile(signature)
-        compiled = dispatcher.overloads[signature]
-        self._kind = types.Tuple(signature)
+        compiled = _compiled(dispatcher, args)
+        self._kind = types.Tuple(compiled.signature.args)
         self._result = compiled.signature.return_type
         self._function = compiled.library.get_pointer_to_function(compiled.fndesc.llvm_func_name)
         self._buffer = np.zeros(_size(self._kind), dtype=np.uint8)

@@ -154,19 +154,19 @@ class ForagingModel(mesa.Model):
         if collect_steps:
             self._collect()
 
-    def _renew_handle(self) -> None:
-        """Hold the handle (``rng_handle``) of the model's Generator now, ``self.rng``, for the
-        compiled calls: Mesa's ``reset_rng`` replaces it, and an old handle points into a freed
-        one."""
-        self._rng_held = self.rng
-        handle = rng_handle(self.rng)
-        self._advance.hold(self.sim, self.params, self._out, handle)
-        self._shuffle.hold(self.sim.swarm.order, handle)
+    def _hold_rng(self) -> None:
+        """Give the compiled calls the handle (``rng_handle``) of the model's Generator now,
+        ``self.rng``, if it is not the one they hold: Mesa's ``reset_rng`` replaces it, and an
+        old handle points into a freed one."""
+        if self.rng is not self._rng_held:
+            self._rng_held = self.rng
+            handle = rng_handle(self.rng)
+            self._advance.hold(self.sim, self.params, self._out, handle)
+            self._shuffle.hold(self.sim.swarm.order, handle)
 
     def _call(self, command: int, robot: int = -1) -> int:
         """``Engine.advance`` asked for ``command`` (``model.engine``: TURN, BEGIN_RUN...)."""
-        if self.rng is not self._rng_held:
-            self._renew_handle()
+        self._hold_rng()
         self._out.command[0] = command
         self._out.command[1] = robot
         return self._advance.call()
@@ -215,8 +215,7 @@ class ForagingModel(mesa.Model):
         """A round: every robot acts once, in an order shuffled with the model's Generator."""
         if not self.running:
             return
-        if self.rng is not self._rng_held:
-            self._renew_handle()
+        self._hold_rng()
         robots = self.robots
         self._shuffle.call()
         for i in self.sim.swarm.order.tolist():

@@ -373,6 +373,12 @@ def test_charts_show_the_latest_values() -> None:
     assert len(xs) <= 100 and xs[0] == 0 and xs[-1] == 500
 
 
+def polyline_points(svg: str) -> list[tuple[int, int]]:
+    """The (x, y) points of the one line an SVG panel draws."""
+    (points,) = re.findall(r'<polyline points="([^"]*)"', svg)
+    return [tuple(map(int, p.split(","))) for p in points.split()]
+
+
 @pytest.mark.parametrize("rising", [True, False])
 def test_a_panels_line_turns_where_the_series_does(rising: bool) -> None:
     """charts.panel drops the points inside a level stretch, and only those: a staircase's line
@@ -380,9 +386,7 @@ def test_a_panels_line_turns_where_the_series_does(rising: bool) -> None:
     steps = np.arange(0, 501, dtype=float)
     stairs = steps // 50 if rising else 10 - steps // 50
     svg = charts.panel(300, 120, steps, stairs, (0, 500), "pucks", "red", integer=True)
-    found = re.search(r'<polyline points="([^"]*)"', svg)
-    assert found
-    points = [tuple(map(int, p.split(","))) for p in found.group(1).split()]
+    points = polyline_points(svg)
     assert len(points) == 2 * len(np.unique(stairs)) - 1  # each stair's ends; the last is 1 step
     for (xa, ya), (xb, yb) in itertools.pairwise(points):
         assert xb >= xa and (ya == yb or xb - xa <= 2), ((xa, ya), (xb, yb))
@@ -395,9 +399,7 @@ def test_a_panels_line_keeps_a_peak_of_one_sample() -> None:
     y = np.zeros(20)
     y[9] = 4.0
     svg = charts.panel(300, 120, x, y, (0.0, 19.0), "t", "red")
-    found = re.search(r'<polyline points="([^"]*)"', svg)
-    assert found
-    points = [tuple(map(int, p.split(","))) for p in found.group(1).split()]
+    points = polyline_points(svg)
     assert len(points) == 5  # the start, the foot before, the peak, the foot after, the end
     peak = min(points, key=lambda p: p[1])
     assert peak == points[2] and peak[1] < points[0][1]
@@ -409,9 +411,7 @@ def test_a_panel_over_a_range_of_one_value_draws_at_its_left_edge() -> None:
     lo, hi = float(np.float64(3.0)), float(np.sqrt(9.0))
     assert lo == hi and lo is not hi
     svg = charts.panel(300, 120, np.array([3.0, 3.0]), np.array([1.0, 2.0]), (lo, hi), "t", "red")
-    found = re.search(r'<polyline points="([^"]*)"', svg)
-    assert found
-    xs = {int(p.split(",")[0]) for p in found.group(1).split()}
+    xs = {x for x, _ in polyline_points(svg)}
     assert xs == {charts.LEFT}
 
 
@@ -609,8 +609,7 @@ def test_the_run_chart_spans_step_0_to_the_latest_step_and_10_steps_at_least() -
             (high,) = re.findall(rf'<text x="{x1}" y="([\d.]+)" text-anchor="end">{end}<', group)
             rows = [float(y) for y in re.findall(r'<line x1="\d+" x2="\d+" y1="([\d.]+)"', group)]
             assert float(low) == float(high) > max(rows), group  # on one line, under the plot
-            (points,) = re.findall(r'<polyline points="([^"]*)"', group)
-            xs = [int(p.split(",")[0]) for p in points.split()]
+            xs = [x for x, _ in polyline_points(group)]
             assert xs[0] == x0  # step 0 at the left edge
             assert xs[-1] == round(x0 + last / end * (x1 - x0)), (last, xs)
     empty = charts.run_chart(np.array([]), {n: np.array([]) for n in names}, 1, width=width)
