@@ -95,6 +95,19 @@ def test_step_advances_the_model_and_the_frame_shows_it(app: Rendered) -> None:
     assert len(first.series.steps) == 4  # the start and three steps
 
 
+def test_the_card_says_none_yet_until_the_run_has_events(app: Rendered) -> None:
+    """The card's "Last events of the run": "none yet" before the run's first event, then the
+    run's own events as the model lists them, and never the placeholder beside them."""
+    assert app.frame.last_events == ["none yet"]  # step 0: nothing has happened
+    for _ in range(SMALL["steps_per_run"]):
+        app.button("Step").click()
+        listed = [str(e) for e in app.model.value.events]
+        assert app.frame.last_events == (listed or ["none yet"])
+        if listed:
+            break
+    assert listed, "no event within a run"
+
+
 def test_steps_per_frame_sets_how_far_a_step_goes(app: Rendered) -> None:
     app.field(v.Select, "steps per frame").v_model = 20
     app.button("Step").click()
