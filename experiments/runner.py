@@ -101,7 +101,7 @@ def stream_set(
     task: SetTask,
     scenario: ForagingScenario,
     out: Path,
-    events: bool = False,
+    events: bool,
     finished: Finished | None = None,
 ) -> tuple[pd.DataFrame, Observed]:
     """Run the set once, appending its rows to ``runs.csv`` (and its log to ``events.csv``)

@@ -134,6 +134,16 @@ def test_a_plugin_is_a_module_name_or_a_python_file(tmp_path, monkeypatch):
         plugins.load_plugin("no_such_file.py")
 
 
+def test_plugin_files_become_absolute_paths_and_module_names_stay_names(tmp_path, monkeypatch):
+    """plugins.absolute: what a worker started elsewhere is handed. A file (".py") is named by
+    its absolute path, so that another working folder finds the same file; a module name is
+    left as it is, to be found on the import path (resolving it would make it a file name)."""
+    monkeypatch.chdir(tmp_path)
+    named = plugins.absolute(["lab/my_policies.py", "lab_policies", "pkg.policies"])
+    assert named == (str(tmp_path / "lab" / "my_policies.py"), "lab_policies", "pkg.policies")
+    assert plugins.absolute([]) == ()
+
+
 def test_an_own_policy_with_its_own_parameter_passes_check_policy(plugin_file):
     from swarm_forage.model.check import check_policy
 

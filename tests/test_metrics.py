@@ -110,6 +110,26 @@ def test_the_tables_refuse_a_damaged_metric_cell_in_one_line(cell, says):
         assert str(refused.value) == f"the results: {says}"
 
 
+def test_a_long_damaged_cell_is_quoted_in_part_to_keep_the_refusal_one_short_line():
+    """A whole damaged CSV line can land in one cell: the refusal quotes no more than 40
+    characters of it, its start, marked as cut."""
+    damaged = "1.5,2.25,3.125,4.0625," * 10
+    runs = pd.DataFrame(
+        {"policy": "p", "set": [1, 2], "seed": [5, 6], "run": [1, 1], "pucks_home": [1, damaged]}
+    )
+    with pytest.raises(UsageError) as refused:
+        set_values(runs, ["pucks_home"])
+    said = str(refused.value)
+    head = "the results: row 2, column 'pucks_home': "
+    assert said.startswith(head) and said.endswith(" is not a number")
+    quoted = said[len(head) : -len(" is not a number")]
+    assert len(quoted) <= 40 and quoted.endswith("...'")
+    assert repr(damaged).startswith(quoted[: -len("...'")])
+    short = runs.assign(pucks_home=[1, "1.5,2"])  # one that fits is quoted whole
+    with pytest.raises(UsageError, match=r": '1\.5,2' is not a number$"):
+        set_values(short, ["pucks_home"])
+
+
 def test_collisions_split_into_robots_and_walls_or_boxes_in_every_run():
     # repulsion off: with it, three robots hardly ever meet
     scenario = ForagingScenario(policy="random", runs=3, steps_per_run=2000, repulsion_mm=0.0)

@@ -75,6 +75,45 @@ def test_record_writes_a_gif_side_by_side(tmp_path: Path) -> None:
     assert abs(shown - 1000 / default) <= 5
 
 
+@pytest.mark.parametrize(
+    "plan",
+    [
+        Plan(TINY, seed=1, runs=(1, 3), every=50, cell=4),
+        Plan(TINY, seed=1, runs=(2, 3), layout="side-by-side", every=50, cell=4),
+        Plan(TINY, seed=1, runs=(2,), versus="greedy", every=50, cell=4),
+    ],
+    ids=["sequence", "side-by-side", "versus"],
+)
+def test_the_recording_bar_counts_every_run_it_computes_and_ends_full(
+    tmp_path: Path, monkeypatch, plan: Plan
+) -> None:
+    """record's progress bar, in runs: its total is every run it computes (those skipped to
+    reach a run shown, and those shown, in each panel), so it ends at its total."""
+    import tqdm.auto
+
+    bars = []
+
+    class Bar:
+        def __init__(self, total: int, **kwargs) -> None:
+            self.total, self.n = total, 0
+            bars.append(self)
+
+        def update(self, n: int = 1) -> None:
+            self.n += n
+
+        def set_postfix(self, **kwargs) -> None:
+            pass
+
+        def close(self) -> None:
+            pass
+
+    monkeypatch.setattr(tqdm.auto, "tqdm", Bar)
+    record(plan, tmp_path / "runs.gif", show_progress=True)
+    panels = 2 if plan.layout == "side-by-side" or plan.versus else 1
+    computed = sum(plan.runs) if plan.layout == "side-by-side" else panels * max(plan.runs)
+    assert [(b.total, b.n) for b in bars] == [(computed, computed)]
+
+
 def test_versus_puts_two_policies_side_by_side() -> None:
     plan = Plan(TINY, seed=2, runs=(2,), versus="greedy", every=30, cell=8)
     both = list(frames(plan))
@@ -256,6 +295,63 @@ def test_the_trajectory_figure_draws_each_cell_centred_on_its_coordinates(
             assert image.get_array().shape == (height, width)  # one pixel a cell
     rings = [c for ax in panels for c in ax.collections if isinstance(c, PathCollection)]
     assert rings and all(np.array_equal(r.get_offsets(), seen.puck_cells) for r in rings)
+
+
+def test_the_trajectory_figures_mode_panels_give_each_modes_share_of_robot_rounds(
+    tmp_path, saved_figures
+) -> None:
+    """figures.trajectory_figure: each mode's panel is titled with the share of all
+    robot-rounds spent in that mode, so that the four shares add up to the whole."""
+    from swarm_forage.experiments import figures
+
+    seen = observe_set(ForagingScenario(policy="greedy", runs=2, steps_per_run=300), 3)
+    figures.trajectory_figure(seen, "greedy", tmp_path / "trajectory.png")
+    [(fig, _)] = saved_figures
+    titles = {ax.get_title().split("\n")[0]: ax.get_title() for ax in fig.axes}
+    total = seen.visits.sum()
+    shares = []
+    for k, mode in enumerate(rules.MODES):
+        title = titles[mode.lower()]
+        share = float(title.split("\n")[1].split("%")[0])
+        assert share == pytest.approx(100 * seen.visits[k].sum() / total, abs=0.05), title
+        shares.append(share)
+    assert sum(shares) == pytest.approx(100, abs=0.2)
+
+
+def test_the_learning_curves_figure_draws_each_policys_mean_in_a_panel_per_metric(
+    tmp_path, saved_figures
+) -> None:
+    """figures.learning_curves_figure: a panel for each Table I metric and the run length, side
+    by side, each at least about as wide as tall; in each, a line per policy through its mean
+    over the sets at each run number."""
+    from swarm_forage.experiments import figures
+    from swarm_forage.model.metrics import get_metric, table_metrics
+
+    names = [*table_metrics(), "steps"]
+    rng = np.random.default_rng(5)
+    runs = pd.DataFrame(
+        [
+            {"policy": policy, "set": k, "run": run, **{n: rng.random() for n in names}}
+            for policy in ("greedy", "fifo-list")
+            for k in range(3)
+            for run in range(1, 6)
+        ]
+    )
+    figures.learning_curves_figure(runs, tmp_path / "curves.png")
+    [(fig, _)] = saved_figures
+    assert (tmp_path / "curves.png").stat().st_size > 0
+    assert [ax.get_ylabel() for ax in fig.axes] == [get_metric(n).label for n in names]
+    width, height = fig.get_size_inches()
+    for ax, name in zip(fig.axes, names, strict=True):
+        box = ax.get_position()
+        assert box.width * width >= 0.8 * box.height * height, name
+        means = runs.groupby(["policy", "run"], sort=False)[name].mean()
+        lines = {line.get_label(): line for line in ax.get_lines()}
+        assert set(lines) == {"greedy", "fifo-list"}
+        for policy, line in lines.items():
+            np.testing.assert_array_equal(line.get_xdata(), np.arange(1, 6))
+            np.testing.assert_allclose(line.get_ydata(), means[policy].to_numpy())
+    assert "mean over 3 sets" in fig.get_suptitle()
 
 
 def test_observed_visits_add_up_to_the_runs() -> None:

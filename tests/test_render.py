@@ -98,6 +98,20 @@ def test_an_overlay_colours_free_cells_by_value_and_leaves_walls():
     assert np.abs(half[r.pixel(1, 3)] - mixed).max() <= 1  # mixed over the floor
 
 
+def test_values_beyond_a_fixed_scale_take_its_end_colours():
+    """An overlay's ``low``/``high`` fix its colour scale: a value above it shows as the top
+    colour, one below as the bottom colour, as on the colour bar's ends."""
+    obstacle, home = small_world()
+    r = Renderer(obstacle, home, cell=8)
+    values = np.full((6, 4), 0.5)
+    values[1, 3], values[0, 2], values[3, 1] = 7.0, -4.0, 1.0
+    colours, shown = r.overlay_colours(Overlay(values, low=0.0, high=1.0))
+    assert shown[1, 3] and shown[0, 2]
+    assert tuple(colours[1, 3]) == tuple(colours[3, 1]) == tuple(VIRIDIS[255])
+    assert tuple(colours[0, 2]) == tuple(VIRIDIS[0])
+    assert tuple(colours[2, 2]) == tuple(VIRIDIS[128])  # 0.5 of the way: the middle colour
+
+
 def test_the_colour_bar_shares_the_frames_scale():
     obstacle, home = small_world()
     r = Renderer(obstacle, home, cell=8)
@@ -270,6 +284,17 @@ def test_a_cards_first_line_is_darker_than_the_others():
         )
 
 
+def test_a_card_is_as_tall_as_its_lines_with_a_margin_of_less_than_a_line():
+    """picture.card: a line of text a row, and no more paper below them than a line's height
+    (a card under the arena must not push what follows off the page)."""
+    height = lettering.line_height(12) + 2
+    for count in (1, 3, 6):
+        image = picture.card([f"line {k}" for k in range(count)], 240, legend=False)
+        assert count * height <= image.shape[0] < (count + 1) * height, count
+        inked = np.flatnonzero((image != picture.PAPER).any(axis=-1).any(axis=1))
+        assert image.shape[0] - inked[-1] <= height  # the last line's ink near the bottom
+
+
 def test_images_beside_each_other_are_top_aligned_and_a_gap_apart():
     """picture.beside: each image in turn, its top at the top, ``gap`` pixels after the last."""
     parts = [np.full((h, w, 3), k, np.uint8) for k, (h, w) in enumerate([(5, 4), (9, 3), (2, 6)])]
@@ -426,3 +451,22 @@ def test_the_legends_entries_share_a_row_while_they_fit_its_width():
         ]
     assert len(set(tops[900])) == 1
     assert 1 < len(set(tops[200])) < 5 and tops[200] == sorted(tops[200])
+
+
+def test_each_name_in_the_legend_is_nearer_its_own_dot_than_the_next_one():
+    """picture's colour key, read as a row: after each dot, its name, then a wider gap before
+    the next entry's dot, so that no name can be taken for the next colour's."""
+    key = picture.card(["a card"], 900, legend=True)
+    spans = []  # each dot's columns, left to right
+    for colour in [*MODE_COLOURS.values(), PUCK]:
+        inside = (key == colour).all(axis=-1)
+        rows, cols = np.flatnonzero(inside.any(axis=1)), np.flatnonzero(inside.any(axis=0))
+        spans.append((cols[0], cols[-1], rows[0], rows[-1]))
+    spans.sort()
+    for (_, right, top, bottom), (left_next, *_) in itertools.pairwise(spans):
+        band = key[top : bottom + 1, right + 1 : left_next]
+        ink = np.flatnonzero((band != picture.PAPER).any(axis=-1).any(axis=0))
+        # the dots' rims: a pixel or two beyond their colour, at either end of the band
+        ink = ink[(ink > 1) & (ink < band.shape[1] - 2)]
+        before, after = ink[0], band.shape[1] - 1 - ink[-1]
+        assert before < after, (before, after)

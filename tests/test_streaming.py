@@ -452,3 +452,60 @@ def test_protocol_checks_are_usage_errors():
         protocol.check_count(0, "--workers")
     with pytest.raises(ValueError, match="--seed True"):
         protocol.check_seed(True)
+
+
+WORKER_OF = """
+import os, subprocess, sys, time
+worker = subprocess.Popen([sys.executable, "-c", sys.argv[1], str(os.getpid()), sys.argv[2]])
+deadline = time.monotonic() + 60
+while not os.path.exists(sys.argv[2]) and time.monotonic() < deadline:
+    time.sleep(0.05)  # the worker's imports, then its watch begins
+time.sleep(1.5)  # the worker watches its parent, this process, alive all along
+print("worker alive while its parent is:", worker.poll() is None, flush=True)
+"""  # and then this process ends, without waiting for the worker
+
+WATCHING = """
+import sys, time
+from swarm_forage.experiments.protocol import exit_with_parent
+exit_with_parent(int(sys.argv[1]))
+print("watching", flush=True)
+open(sys.argv[2], "w").close()
+time.sleep(60)
+"""
+
+
+def test_a_pool_worker_lives_as_long_as_its_parent_and_no_longer(tmp_path):
+    """protocol.exit_with_parent, a pool worker's initializer: the worker goes on while the
+    process that started it lives, and ends soon after that process is gone (as when it is
+    SIGKILLed), not a minute later. The worker's output is this test's pipe: its end
+    (EOF) is the worker's."""
+    parent = subprocess.Popen(
+        [sys.executable, "-c", WORKER_OF, WATCHING, str(tmp_path / "watching")],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        out, _ = parent.communicate(timeout=45)  # EOF: the parent and the worker both ended
+    finally:
+        parent.kill()
+    assert out.splitlines() == ["watching", "worker alive while its parent is: True"]
+
+
+def test_reproduce_runs_every_policy_with_the_parameters_given_but_the_policy(tmp_path):
+    """reproduce(params=...): every given parameter is fixed for all the sets (the runs and the
+    stored sweep say so), except a ``policy`` among them, which the sweep's own policies
+    override."""
+    from swarm_forage.experiments.reproduce import reproduce
+
+    out = tmp_path / "rep"
+    params = {"robots": 2, "alpha": 0.25, "policy": "rmax"}
+    done = reproduce(
+        sets=1, runs=2, steps_per_run=30, policies=["greedy"], workers=1, params=params, out=out
+    )
+    assert done.complete
+    runs = pd.read_csv(out / "runs.csv")
+    assert runs["policy"].unique().tolist() == ["greedy"] and len(runs) == 2
+    assert (runs["robots"] == 2).all() and (runs["alpha"] == 0.25).all()
+    stored = load_spec(out / "sweep.toml")
+    assert stored.fixed["robots"] == 2 and stored.fixed["alpha"] == 0.25
+    assert "policy" not in stored.fixed and stored.vary == {"policy": ("greedy",)}

@@ -395,6 +395,39 @@ def test_a_result_computed_by_other_rules_is_a_failed_task_not_stored(
     assert stored_tasks(out / "sweep.sqlite") == 0
 
 
+@pytest.mark.parametrize("workers", ["1", "2"])
+def test_the_sweep_bar_counts_each_task_once_and_ends_full(tmp_path, monkeypatch, capsys, workers):
+    """forage sweep's progress bar, in tasks, run here or by workers: it starts at the tasks
+    stored already and each task finished moves it one, so that it ends at its total."""
+    import tqdm.auto
+
+    bars = []
+
+    class Bar:
+        def __init__(self, total: int, initial: int = 0, **kwargs) -> None:
+            self.total, self.initial, self.n = total, initial, initial
+            bars.append(self)
+
+        def update(self, n: int = 1) -> None:
+            self.n += n
+
+        def close(self) -> None:
+            pass
+
+    def in_turn(planned, workers):  # the workers' path, without starting processes
+        for p in planned:
+            yield p, sweeps.execute(p.task)
+
+    monkeypatch.setattr(tqdm.auto, "tqdm", Bar)
+    monkeypatch.setattr(sweeps, "run_local", in_turn)
+    out, spec = tmp_path / "out", write(tmp_path, TINY)
+    assert main(["sweep", str(spec), "--out", str(out), "--workers", workers]) == 0
+    more = write(tmp_path, TINY.replace("seeds = [3, 4]", "seeds = [3, 4, 5]"))
+    assert main(["sweep", str(more), "--out", str(out), "--workers", workers, "--force"]) == 0
+    # the second: a seed more, its four tasks of the first two seeds stored already
+    assert [(b.total, b.initial, b.n) for b in bars] == [(4, 0, 4), (6, 4, 6)]
+
+
 def test_export_is_tidy_csv_per_run_and_per_set(tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["sweep", str(write(tmp_path, TINY)), "--out", str(out), "--workers", "1"]) == 0
@@ -555,6 +588,17 @@ def test_export_of_a_folder_without_results_is_one_clear_line(tmp_path, capsys):
     assert "holds no sweep results" in capsys.readouterr().err
     assert main(["export", str(tmp_path / "missing")]) == 2
     assert "is not a folder" in capsys.readouterr().err
+
+
+def test_export_of_a_store_that_is_not_a_database_is_one_line_naming_it(tmp_path, capsys):
+    """A sweep.sqlite that SQLite cannot read (truncated, overwritten) is refused by name."""
+    (tmp_path / "sweep.sqlite").write_bytes(b"these bytes are no SQLite database" * 100)
+    for command in (["export", str(tmp_path)], ["export", str(tmp_path), "--per-set"]):
+        assert main(command) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith(
+            f"forage export: error: cannot read {tmp_path / 'sweep.sqlite'}: "
+        ), err
 
 
 def test_scheduler_problems_are_one_clear_line_before_anything_is_written(tmp_path, capsys):
