@@ -137,9 +137,9 @@ def reproduce(
     }
     out = prepare_out(out or results_dir(NAME))
     _check_size(out, [p.task for p in planned], workers)
-    store = open_store(
-        out, spec, engine, spec.to_toml(), fresh=True, aliases=[_digest_before_sweeps(arguments)]
-    )
+    # fresh, not force: a store of other arguments is replaced, one of another sweep refused
+    aliases = [_digest_before_sweeps(arguments)]
+    store = open_store(out, spec, engine, spec.to_toml(), False, fresh=True, aliases=aliases)
     try:
         todo = pending(store, planned, unit="set")
         print(

@@ -291,7 +291,7 @@ def open_store(
     spec: SweepSpec,
     engine: str,
     text: str,
-    force: bool = False,
+    force: bool,
     fresh: bool = False,
     aliases: Iterable[str] = (),
 ) -> Store:

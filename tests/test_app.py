@@ -108,6 +108,29 @@ def test_the_card_says_none_yet_until_the_run_has_events(app: Rendered) -> None:
     assert listed, "no event within a run"
 
 
+def test_every_name_the_pages_template_shows_is_a_trait_sent_to_the_browser() -> None:
+    """FrameView: each name its Vue template reads ({{ name }}, :src, v-html, v-for ... in)
+    is a trait synced to the browser, or the page would show it empty whatever Python sets."""
+    from swarm_forage.visualization.live import TEMPLATE
+
+    read = set(re.findall(r"\{\{\s*(\w+)\s*\}\}", TEMPLATE))
+    read |= set(re.findall(r'(?::src|v-html)="(\w+)"', TEMPLATE))
+    read |= set(re.findall(r'v-for="\([^)]*\) in (\w+)"', TEMPLATE))
+    read -= {"line", "event"}  # the loops' own names
+    assert read == {
+        "arena",
+        "legend_html",
+        "overlay_note",
+        "card_lines",
+        "last_events",
+        "speed_text",
+        "run_chart",
+        "learning",
+    }
+    synced = set(FrameView.class_trait_names(sync=True))
+    assert read <= synced, read - synced
+
+
 def test_steps_per_frame_sets_how_far_a_step_goes(app: Rendered) -> None:
     app.field(v.Select, "steps per frame").v_model = 20
     app.button("Step").click()
@@ -129,6 +152,22 @@ def test_play_runs_until_paused_and_reports_its_speed(app: Rendered) -> None:
     assert app.model.value.set_step == step  # paused
     assert "frames/s" in app.frame.speed_text and "per frame: model" in app.frame.speed_text
     wait_for(lambda: app.frame.card_lines[1].endswith(f"step {app.model.value.run_step}"))
+
+
+def test_play_waits_out_each_frames_time_before_the_next(app: Rendered, monkeypatch) -> None:
+    """Play shows a frame, then waits out the rest of the frame's time (``FRAME_S``) before
+    the next; pausing ends the wait. With a frame time of an hour, one frame is all it plays."""
+    from swarm_forage.visualization import app as served
+
+    monkeypatch.setattr(served, "FRAME_S", 3600.0)
+    app.field(v.Select, "steps per frame").v_model = 1
+    app.button("▶").click()
+    wait_for(lambda: app.model.value.set_step >= 1)
+    time.sleep(0.5)  # long enough for many more frames, were it not waiting
+    assert app.model.value.set_step == 1
+    app.button("❚❚").click()  # ends the wait: play stops, and Step is offered again
+    wait_for(lambda: not app.button("Step").disabled)
+    assert app.model.value.set_step == 1
 
 
 def test_play_stops_at_the_end_of_the_set(app: Rendered) -> None:

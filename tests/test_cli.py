@@ -333,6 +333,19 @@ def test_table_i_in_markdown_writes_means_with_their_ci_and_fractions_as_percent
     line = next(x for x in text.splitlines() if x.startswith("| greedy"))
     cells = [c.strip() for c in line.strip("|").split("|")]
     assert cells == ["greedy", "3.25 ± 0.50", "2.80", "12.00", "30.00", "45.7 ± 1.0%", "-"]
+    # a well-formed table: a header naming each column, its rule, then rows as wide
+    lines = text.splitlines()
+    head = [c.strip() for c in lines[0].strip("|").split("|")]
+    assert head == [
+        "policy",
+        "pucks (ours)",
+        "pucks (paper)",
+        "collisions (ours)",
+        "collisions (paper)",
+        "exploration (ours)",
+        "exploration (paper)",
+    ]
+    assert lines[1] == "|" + "---|" * len(head) and lines.index(line) == 2
 
 
 def test_a_seed_is_a_whole_number_from_0_to_the_largest_numpy_takes():

@@ -111,7 +111,7 @@ def test_export_round_trips_every_stored_column_per_run_and_per_set(tmp_path_fac
     # any part of the sweep stored, in any order (a sweep stopped anywhere, Dask's order)
     stored = data.draw(st.lists(st.sampled_from(planned), min_size=1, unique_by=lambda p: p.key))
     out = tmp_path_factory.mktemp("export")
-    store = open_store(out, spec, "kernel", spec.to_toml())
+    store = open_store(out, spec, "kernel", spec.to_toml(), force=False)
     rows, gauges = {}, {}
     try:
         for p in stored:

@@ -224,6 +224,9 @@ def test_fifo_list_size_follows_eq_14_within_bounds():
     assert s.memory[0] == 6
     s.learn(0, 1.0, 1.0, *target(0))  # unchanged
     assert s.memory[0] == 6
+    learned = float(np.mean([0.5, 1.5]))  # unchanged again, a value computed as a Q update's is
+    s.learn(0, 1.0, learned, *target(0))
+    assert s.memory[0] == 6
     s.learn(0, 1.0, 0.5, *target(0))  # Q fell: explore more
     assert s.memory[0] == 7
     for _ in range(30):

@@ -79,6 +79,15 @@ def test_every_robot_is_drawn_however_many_there_are():
     assert tuple(frame[r.pixel(*pos[8], 0.5, 0.07)]) == OUTLINE
 
 
+def test_a_hex_colour_reads_as_its_red_green_and_blue():
+    """render.rgb: "#rrggbb" (the "#" optional) as three channels, 0 to 255 each."""
+    from swarm_forage.visualization.render import rgb
+
+    assert rgb("#12ab3c") == (0x12, 0xAB, 0x3C)
+    assert rgb("fe0710") == (254, 7, 16)
+    assert rgb("#000000") == OUTLINE and rgb("#ffffff") == HIGHLIGHT
+
+
 def test_an_overlay_colours_free_cells_by_value_and_leaves_walls():
     obstacle, home = small_world()
     r = Renderer(obstacle, home, cell=8)
