@@ -504,3 +504,35 @@ def test_outside_the_arena_the_local_view_is_wall_and_nothing_else(tmp_path):
     assert pucks[2, 2] == 1 and pucks.sum() == 1
     assert home[3, 3] == home[4, 4] == 1 and home.sum() == 2  # a start (R) is in home, as H
     assert robots.sum() == 0 and carrying.sum() == 0
+
+
+def test_the_envs_run_number_counts_the_runs_of_the_set_from_1():
+    """``env.run``: the episode's run number in the set, as ``ForagingModel.run`` has it: 1
+    after a seeded reset (a new set), one more after each reset without a seed."""
+    from swarm_forage.model.model import ForagingModel
+    from swarm_forage.model.scenario import ForagingScenario
+
+    model = ForagingModel(ForagingScenario(runs=5, steps_per_run=5), collect_steps=False)
+    model_runs = []
+    for _ in range(3):
+        model.step()  # a run's first round: the run under way
+        model_runs.append(model.run)
+        while model.run == model_runs[-1] and model.running:
+            model.step()
+    assert model_runs == [1, 2, 3]
+    parallel = foraging_v0.parallel_env(max_cycles=5)
+    aec = foraging_v0.env(max_cycles=5)
+    for env in (parallel, aec):
+        seen = []
+        for episode in range(3):
+            env.reset(seed=4 if episode == 0 else None)
+            seen.append(env.run)
+            if env is parallel:
+                while env.agents:
+                    env.step({a: 0 for a in env.agents})
+            else:
+                for agent in env.agent_iter():
+                    done = env.terminations[agent] or env.truncations[agent]
+                    env.step(None if done else 0)
+        env.reset(seed=4)
+        assert [*seen, env.run] == [1, 2, 3, 1], env

@@ -110,6 +110,29 @@ def test_the_tables_refuse_a_damaged_metric_cell_in_one_line(cell, says):
         assert str(refused.value) == f"the results: {says}"
 
 
+def test_of_several_damaged_cells_the_refusal_names_the_first_by_row_then_column():
+    """check_numbers: the first damaged cell by row, then in the columns' order, whichever
+    column is checked first, so that fixing the file from the top meets them in turn."""
+    runs = pd.DataFrame(
+        {
+            "policy": "p",
+            "set": [1, 1, 2, 2],
+            "seed": [5, 5, 6, 6],
+            "run": [1, 2, 1, 2],
+            "pucks_home": pd.Series([1, 2, "x", 4], dtype=object),  # row 3
+            "collisions": pd.Series([3, "y", 1, None], dtype=object),  # rows 2 and 4
+        }
+    )
+    with pytest.raises(UsageError, match=r"^the results: row 2, column 'collisions': 'y' is not"):
+        set_values(runs, ["pucks_home", "collisions"])
+    later = runs.assign(collisions=pd.Series([3, 2, 1, None], dtype=object))
+    with pytest.raises(UsageError, match=r"^the results: row 3, column 'pucks_home': 'x' is not"):
+        set_values(later, ["pucks_home", "collisions"])
+    same_row = runs.assign(collisions=pd.Series([3, 2, "z", 4], dtype=object))
+    with pytest.raises(UsageError, match=r"^the results: row 3, column 'pucks_home'"):
+        set_values(same_row, ["pucks_home", "collisions"])
+
+
 def test_a_long_damaged_cell_is_quoted_in_part_to_keep_the_refusal_one_short_line():
     """A whole damaged CSV line can land in one cell: the refusal quotes no more than 40
     characters of it, its start, marked as cut."""

@@ -131,6 +131,8 @@ def test_versus_puts_two_policies_side_by_side() -> None:
         (["--runs", "1,41", "-o", "v.mp4"], "run 41 is out of range: the set has runs 1 to 40"),
         (["--runs", "0", "-o", "v.mp4"], "run 0 is out of range"),
         (["--runs", "3,1", "-o", "v.mp4"], "--runs must go forward in the set"),
+        # two sets beside each other, each played forward (backward, it hung at the set's end)
+        (["--runs", "3,1", "-o", "v.mp4", "--versus", "greedy"], "--runs must go forward"),
         (["--runs", "2,2", "-o", "v.mp4"], "--runs 2,2 names a run twice"),
         (["--runs", "1", "-o", "v.mp4", "--overlay", "heat"], "unknown overlay 'heat'"),
         (["--runs", "1", "-o", "v.mp4", "--policy", "greedy", "--overlay", "tabu"], "capability"),

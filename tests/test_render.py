@@ -79,6 +79,19 @@ def test_every_robot_is_drawn_however_many_there_are():
     assert tuple(frame[r.pixel(*pos[8], 0.5, 0.07)]) == OUTLINE
 
 
+def test_a_highlight_of_a_robot_that_is_not_there_highlights_none():
+    """Renderer.frame: ``highlight`` names a robot by index; one beyond the swarm (a view
+    kept from a larger swarm) or below 0 draws every robot as it is, and fails nothing."""
+    obstacle, home = small_world()
+    r = Renderer(obstacle, home, cell=8)
+    empty = np.zeros((6, 4), bool)
+    pos, carrying, mode = np.array([[1, 1], [3, 2]]), np.zeros(2), np.zeros(2, int)
+    plain = r.frame(empty, pos, carrying, mode)
+    for robot in (2, 3, 7, -1):
+        assert np.array_equal(r.frame(empty, pos, carrying, mode, highlight=robot), plain), robot
+    assert not np.array_equal(r.frame(empty, pos, carrying, mode, highlight=1), plain)
+
+
 def test_a_hex_colour_reads_as_its_red_green_and_blue():
     """render.rgb: "#rrggbb" (the "#" optional) as three channels, 0 to 255 each."""
     from swarm_forage.visualization.render import rgb

@@ -320,6 +320,23 @@ def test_a_file_without_a_column_or_runs_is_one_line(tmp_path, capsys, edit, say
     assert not (folder / "scores.csv").exists()
 
 
+def test_a_csv_reader_error_is_refused_by_its_summary_line(tmp_path, capsys, monkeypatch):
+    """A reader's error whose message runs over several lines (the summary first, then
+    detail) is refused in one line: the file and the summary."""
+    import swarm_forage.experiments.score as scoring
+
+    folder = damaged(tmp_path, lambda lines: lines)
+
+    def fails(*args, **kwargs):
+        raise pd.errors.ParserError("Error tokenizing data.\nC error: EOF inside string")
+
+    monkeypatch.setattr(scoring.pd, "read_csv", fails)
+    code, err = score_lines(capsys, folder)
+    assert code == 2 and len(err) == 1, err
+    assert err[0].startswith("forage score: error: cannot read "), err
+    assert err[0].endswith(".csv: Error tokenizing data."), err  # the first file it reads
+
+
 def test_an_empty_policy_gauge_is_no_damage(tmp_path, capsys):
     # policy_gauge is empty for every policy that reports no gauge (forage run writes it so)
     runs = runs_frame().assign(policy_gauge=float("nan"))

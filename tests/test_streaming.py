@@ -203,6 +203,12 @@ def test_the_memory_available_is_counted_in_bytes_from_meminfo_or_the_free_pages
     monkeypatch.setattr(builtins, "open", no_meminfo)
     assert abs(rep._available_memory() - free) <= total // 10  # the free pages, moments apart
 
+    def unknown(name):  # a system that does not say either (sysconf raises OSError there)
+        raise OSError(22, "Invalid argument", name)
+
+    monkeypatch.setattr(rep.os, "sysconf", unknown)
+    assert rep._available_memory() is None  # not known: the check is skipped, not failed
+
 
 @pytest.mark.parametrize("workers", [2, 3])
 def test_the_memory_check_holds_two_sets_a_worker_and_one_more(tmp_path, monkeypatch, workers):

@@ -90,7 +90,7 @@ def check_plan(plan: Plan) -> list[ForagingScenario]:
             raise UsageError("--side-by-side and --versus both put panels side by side: choose one")
         if not 2 <= len(plan.runs) <= 4:
             raise UsageError("--side-by-side shows 2 to 4 runs beside each other, e.g. --runs 1,40")
-    elif plan.versus is None and list(plan.runs) != sorted(plan.runs):
+    elif list(plan.runs) != sorted(plan.runs):  # one set per panel, played forward
         raise UsageError("--runs must go forward in the set, e.g. 1,40 (or use --side-by-side)")
     for scenario in scenarios:
         try:
