@@ -471,12 +471,13 @@ print("worker alive while its parent is:", worker.poll() is None, flush=True)
 """  # and then this process ends, without waiting for the worker
 
 WATCHING = """
-import sys, time
+import os, sys, time
 from swarm_forage.experiments.protocol import exit_with_parent
 exit_with_parent(int(sys.argv[1]))
 print("watching", flush=True)
-open(sys.argv[2], "w").close()
-time.sleep(60)
+with open(sys.argv[2], "w") as marker:
+    marker.write(str(os.getpid()))
+time.sleep(600)  # far beyond the test's wait: only its watch ends it in time
 """
 
 
@@ -485,15 +486,17 @@ def test_a_pool_worker_lives_as_long_as_its_parent_and_no_longer(tmp_path):
     process that started it lives, and ends soon after that process is gone (as when it is
     SIGKILLed), not a minute later. The worker's output is this test's pipe: its end
     (EOF) is the worker's."""
+    marker = tmp_path / "watching"  # the worker's pid, once it watches
     parent = subprocess.Popen(
-        [sys.executable, "-c", WORKER_OF, WATCHING, str(tmp_path / "watching")],
-        stdout=subprocess.PIPE,
-        text=True,
+        [sys.executable, "-c", WORKER_OF, WATCHING, str(marker)], stdout=subprocess.PIPE, text=True
     )
     try:
-        out, _ = parent.communicate(timeout=45)  # EOF: the parent and the worker both ended
+        out, _ = parent.communicate(timeout=90)  # EOF: the parent and the worker both ended
     finally:
         parent.kill()
+        if marker.exists() and marker.read_text():
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(int(marker.read_text()), signal.SIGKILL)
     assert out.splitlines() == ["watching", "worker alive while its parent is: True"]
 
 
