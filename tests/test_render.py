@@ -92,6 +92,14 @@ def test_a_highlight_of_a_robot_that_is_not_there_highlights_none():
     assert not np.array_equal(r.frame(empty, pos, carrying, mode, highlight=1), plain)
 
 
+def test_a_scales_numbers_are_whole_or_one_decimal_and_never_minus_zero():
+    """picture.number, a colour bar's end labels: a whole number bare, another to one
+    decimal (100 and above bare), and a value that shows as zero without a sign."""
+    cases = [(3.0, "3"), (-3.0, "-3"), (11.25, "11.2"), (-0.5, "-0.5"), (150.4, "150")]
+    cases += [(0.0, "0"), (-0.0, "0"), (-0.04, "0.0"), (0.04, "0.0"), (-150.4, "-150")]
+    assert [(value, picture.number(value)) for value, _ in cases] == cases
+
+
 def test_a_hex_colour_reads_as_its_red_green_and_blue():
     """render.rgb: "#rrggbb" (the "#" optional) as three channels, 0 to 255 each."""
     from swarm_forage.visualization.render import rgb

@@ -32,10 +32,11 @@ def paper(height: int, width: int) -> np.ndarray:
 
 
 def number(value: float) -> str:
-    """A value for a label: whole numbers bare, small ones with one decimal."""
-    if value == int(value) or abs(value) >= 100:
-        return f"{value:.0f}"
-    return f"{value:.1f}"
+    """A value for a label: whole numbers bare, small ones with one decimal; never "-0"
+    (a Q-value of -0.0, or one that rounds to nothing)."""
+    digits = 0 if value == int(value) or abs(value) >= 100 else 1
+    text = f"{value:.{digits}f}"
+    return text[1:] if text.startswith("-") and float(text) == 0 else text
 
 
 def colour_bar(renderer: Renderer, overlay: Overlay, width: int, height: int = 42) -> np.ndarray:
