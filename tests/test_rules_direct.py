@@ -1082,6 +1082,25 @@ def test_what_a_value_must_be_is_said_in_words():
     assert declared(float, high=2.5, high_open=True).allowed() == "a finite number less than 2.5"
 
 
+def test_an_infinite_or_nan_float_is_refused_whatever_the_bounds():
+    """Param's check: a float parameter's value is a finite number, whether or not it has
+    bounds (an unbounded one too: inf is no value for a rate, a temperature or a reward); a
+    whole number or a bool is checked against the bounds only."""
+    from swarm_forage.model.params import Param
+
+    def declared(kind, **bounds):
+        return Param("v", kind, kind(1), label="v", doc="v", **bounds)
+
+    for param in (declared(float), declared(float, low=0.0), declared(float, high=9.0)):
+        for bad, says in ((math.inf, "inf is not allowed"), (-math.inf, "-inf is not allowed")):
+            with pytest.raises(ValueError, match=rf"^v = {says}: it must be a finite number"):
+                param.check(bad)
+        with pytest.raises(ValueError, match=r"^v = nan is not a number"):
+            param.check(math.nan)
+        param.check(3)  # a whole number where a float goes: as good as 3.0
+    declared(int, low=1).check(5)
+
+
 def _rules_of(module):
     """(name, the rule as written) of each rule a rulebook module defines, its classes' too."""
     for name, obj in vars(module).items():
