@@ -167,6 +167,8 @@ def test_overlays_read_the_sets_state(bench_sim):
     q0 = overlay("max-q-0", b.sim, policy, robot=1)
     assert q0.values[2, 3] == 7.0 and q0.values[0, 0] == 0.0 and "robot 1" in q0.label
     assert overlay("max-q-1", b.sim, policy, robot=1).values[4, 4] == 5.0
+    unsaid = overlay("max-q-0", b.sim, policy)  # no robot said: robot 0, as a View's default
+    assert "robot 0" in unsaid.label and unsaid.values[2, 3] == 0.0
     visited = overlay("visited", b.sim, policy)
     assert visited.values[1, 1] == 2 and visited.values[3, 2] == 1
     assert np.isnan(visited.values[0, 0])  # never visited: clear

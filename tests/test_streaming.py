@@ -518,3 +518,8 @@ def test_reproduce_runs_every_policy_with_the_parameters_given_but_the_policy(tm
     stored = load_spec(out / "sweep.toml")
     assert stored.fixed["robots"] == 2 and stored.fixed["alpha"] == 0.25
     assert "policy" not in stored.fixed and stored.vary == {"policy": ("greedy",)}
+    assert (done.sets_planned, done.sets_resumed) == (1, 0)
+    again = reproduce(
+        sets=1, runs=2, steps_per_run=30, policies=["greedy"], workers=1, params=params, out=out
+    )
+    assert (again.sets_planned, again.sets_resumed) == (1, 1)  # the stored set, not run again
