@@ -428,6 +428,30 @@ def test_the_sweep_bar_counts_each_task_once_and_ends_full(tmp_path, monkeypatch
     assert [(b.total, b.initial, b.n) for b in bars] == [(4, 0, 4), (6, 4, 6)]
 
 
+def test_a_sweep_files_plugin_files_are_found_beside_it_wherever_it_is_run(tmp_path, monkeypatch):
+    """[sweep] plugins: a .py file is named relative to the sweep file's folder (not the
+    working folder) and kept as its absolute path; a module name stays a name."""
+    lab = tmp_path / "lab"
+    lab.mkdir()
+    (lab / "lab_extras_for_test.py").write_text("LOADED = True\n")
+    spec = write(
+        lab,
+        TINY.replace(
+            'name = "tiny"', 'name = "tiny"\nplugins = ["lab_extras_for_test.py", "json"]'
+        ),
+    )
+    monkeypatch.chdir(tmp_path)  # elsewhere: the file is not in the working folder
+    try:
+        loaded = load_spec(spec)
+    finally:
+        from swarm_forage.experiments import plugins
+
+        for key in [k for k in plugins._LOADED if "lab_extras_for_test" in k]:
+            plugins._LOADED.pop(key)
+        sys.modules.pop("lab_extras_for_test", None)
+    assert loaded.plugins == (str(lab / "lab_extras_for_test.py"), "json")
+
+
 def test_export_is_tidy_csv_per_run_and_per_set(tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["sweep", str(write(tmp_path, TINY)), "--out", str(out), "--workers", "1"]) == 0
