@@ -618,7 +618,7 @@ def test_settings_validation() -> None:
 
 def test_the_sliders_span_what_the_declarations_allow(app: Rendered) -> None:
     from swarm_forage.model.scenario import PARAMETERS
-    from swarm_forage.visualization.controls import SLIDER_MAX, SLIDERS, slider_range
+    from swarm_forage.visualization.controls import SLIDER_MAX, SLIDER_STEP, SLIDERS, slider_range
 
     sliders = {w.label.split(":")[0]: w for w in app.rc.find(v.Slider).widgets}
     for name in SLIDERS:
@@ -627,6 +627,11 @@ def test_the_sliders_span_what_the_declarations_allow(app: Rendered) -> None:
         widget = sliders[param.label]
         assert (widget.min, widget.max) == (low, high), name
         assert widget.v_model == SMALL[name]
+        # a whole-number parameter moves in whole steps and reads as one; a float in fine ones
+        if param.kind is int:
+            assert widget.step == 1 and widget.label == f"{param.label}: {SMALL[name]}", name
+        else:
+            assert widget.step == SLIDER_STEP and widget.label.endswith(f"{SMALL[name]:.2f}"), name
         for end in (low, high):
             param.check(end)  # both ends are values the model takes
         if param.high is None:
