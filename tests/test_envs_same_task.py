@@ -120,6 +120,9 @@ def test_the_parallel_env_is_the_aec_round_given_the_same_actions():
     assert rounds == 3000 or not all(truncations.values())
     assert all(aec.terminations.values()) or all(aec.truncations.values())
     np.testing.assert_equal(infos["robot_0"]["metrics"], aec.infos["robot_0"]["metrics"])
+    # and the set's own counts alike, repulsions too: a repelled move is counted as one, no other
+    tallies = [env.unwrapped.task.sim.floor.tally for env in (aec, parallel)]
+    np.testing.assert_array_equal(tallies[0], tallies[1])
 
 
 def env_reading_cases() -> list[tuple[str, str, str]]:
