@@ -139,7 +139,8 @@ def reproduce(
     _check_size(out, [p.task for p in planned], workers)
     # fresh, not force: a store of other arguments is replaced, one of another sweep refused
     aliases = [_digest_before_sweeps(arguments)]
-    store = open_store(out, spec, engine, spec.to_toml(), False, fresh=True, aliases=aliases)
+    text = spec.to_toml()
+    store = open_store(out, spec, engine, text, force=False, fresh=True, aliases=aliases)
     try:
         todo = pending(store, planned, unit="set")
         print(
