@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 
@@ -104,6 +106,36 @@ class Bench:
 @pytest.fixture
 def scenario() -> ForagingScenario:
     return ForagingScenario()
+
+
+class RecordedBar:
+    """Stands in for ``tqdm.auto.tqdm``: keeps its ``total``, its ``initial`` and where
+    ``update`` has taken it (``n``); draws nothing."""
+
+    def __init__(self, kept: list, total: int, initial: int = 0, **kwargs: Any) -> None:
+        self.total, self.initial, self.n = total, initial, initial
+        kept.append(self)
+
+    def update(self, n: int = 1) -> None:
+        self.n += n
+
+    def set_postfix(self, **kwargs: Any) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+@pytest.fixture
+def progress_bars(monkeypatch) -> list[RecordedBar]:
+    """Every progress bar the code under test opens (``tqdm.auto.tqdm``), in order."""
+    import functools
+
+    import tqdm.auto
+
+    bars: list[RecordedBar] = []
+    monkeypatch.setattr(tqdm.auto, "tqdm", functools.partial(RecordedBar, bars))
+    return bars
 
 
 def tiny_arena(text: str) -> Arena:

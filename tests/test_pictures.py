@@ -16,6 +16,7 @@ and write them over the old: ``UPDATE_PICTURES=1 pytest tests/test_pictures.py``
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +29,7 @@ from swarm_forage.model.model import ForagingModel
 from swarm_forage.visualization import charts, lettering, picture
 from swarm_forage.visualization.render import REDS, Overlay, Renderer
 from swarm_forage.visualization.scene import Scene, View
+from tests import test_render as render_tests
 
 PICTURES = Path(__file__).parent / "fixtures" / "pictures"
 
@@ -58,22 +60,27 @@ def block_letters(monkeypatch):
     picture._legend.cache_clear()
 
 
-def same_as_kept(name: str, image: np.ndarray) -> None:
-    path = PICTURES / f"{name}.png"
+def kept(name: str, write: Callable[[Path], object]) -> Path:
+    """The kept file ``name``, first written by ``write`` when UPDATE_PICTURES is set."""
+    path = PICTURES / name
     if os.environ.get("UPDATE_PICTURES"):
         PICTURES.mkdir(parents=True, exist_ok=True)
-        Image.fromarray(image).save(path, optimize=True)
-    assert path.exists(), f"no kept picture {path}: write it with UPDATE_PICTURES=1"
-    kept = np.asarray(Image.open(path).convert("RGB"))
-    differs = kept.shape != image.shape or not np.array_equal(kept, image)
+        write(path)
+    assert path.exists(), f"no kept {path}: write it with UPDATE_PICTURES=1"
+    return path
+
+
+def same_as_kept(name: str, image: np.ndarray) -> None:
+    path = kept(f"{name}.png", lambda p: Image.fromarray(image).save(p, optimize=True))
+    kept_image = np.asarray(Image.open(path).convert("RGB"))
+    differs = kept_image.shape != image.shape or not np.array_equal(kept_image, image)
     assert not differs, f"{name} is not the picture kept in {path} (UPDATE_PICTURES=1, if meant)"
 
 
 def small_world() -> tuple[np.ndarray, np.ndarray]:
-    obstacle = np.zeros((6, 4), bool)
-    home = np.zeros((6, 4), bool)
-    obstacle[5, 3] = obstacle[2, 1] = True
-    home[0, 0] = home[1, 0] = True
+    """test_render's small world, with a box inside it too."""
+    obstacle, home = render_tests.small_world()
+    obstacle[2, 1] = True
     return obstacle, home
 
 
@@ -157,8 +164,5 @@ def test_the_apps_charts_of_a_run_and_of_a_set():
     table = {"run": [1, 2, 3, 4], "steps": [900, 640, 700, 410], "pucks_home": [6, 8, 9, 10]}
     table |= {"collisions": [44, 30, 25, 12], "explored_states": [0.62, 0.7, 0.74, 0.8]}
     svg += charts.learning_chart(table, runs=40)
-    path = PICTURES / "charts.svg"
-    if os.environ.get("UPDATE_PICTURES"):
-        path.write_text(svg, encoding="utf-8")
-    assert path.exists(), f"no kept chart {path}: write it with UPDATE_PICTURES=1"
+    path = kept("charts.svg", lambda p: p.write_text(svg, encoding="utf-8"))
     assert svg == path.read_text(encoding="utf-8"), f"the charts differ from {path}"

@@ -85,33 +85,14 @@ def test_record_writes_a_gif_side_by_side(tmp_path: Path) -> None:
     ids=["sequence", "side-by-side", "versus"],
 )
 def test_the_recording_bar_counts_every_run_it_computes_and_ends_full(
-    tmp_path: Path, monkeypatch, plan: Plan
+    tmp_path: Path, progress_bars: list, plan: Plan
 ) -> None:
     """record's progress bar, in runs: its total is every run it computes (those skipped to
     reach a run shown, and those shown, in each panel), so it ends at its total."""
-    import tqdm.auto
-
-    bars = []
-
-    class Bar:
-        def __init__(self, total: int, **kwargs) -> None:
-            self.total, self.n = total, 0
-            bars.append(self)
-
-        def update(self, n: int = 1) -> None:
-            self.n += n
-
-        def set_postfix(self, **kwargs) -> None:
-            pass
-
-        def close(self) -> None:
-            pass
-
-    monkeypatch.setattr(tqdm.auto, "tqdm", Bar)
     record(plan, tmp_path / "runs.gif", show_progress=True)
     panels = 2 if plan.layout == "side-by-side" or plan.versus else 1
     computed = sum(plan.runs) if plan.layout == "side-by-side" else panels * max(plan.runs)
-    assert [(b.total, b.n) for b in bars] == [(computed, computed)]
+    assert [(b.total, b.n) for b in progress_bars] == [(computed, computed)]
 
 
 def test_versus_puts_two_policies_side_by_side() -> None:

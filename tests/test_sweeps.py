@@ -396,36 +396,23 @@ def test_a_result_computed_by_other_rules_is_a_failed_task_not_stored(
 
 
 @pytest.mark.parametrize("workers", ["1", "2"])
-def test_the_sweep_bar_counts_each_task_once_and_ends_full(tmp_path, monkeypatch, capsys, workers):
+def test_the_sweep_bar_counts_each_task_once_and_ends_full(
+    tmp_path, monkeypatch, capsys, progress_bars, workers
+):
     """forage sweep's progress bar, in tasks, run here or by workers: it starts at the tasks
     stored already and each task finished moves it one, so that it ends at its total."""
-    import tqdm.auto
-
-    bars = []
-
-    class Bar:
-        def __init__(self, total: int, initial: int = 0, **kwargs) -> None:
-            self.total, self.initial, self.n = total, initial, initial
-            bars.append(self)
-
-        def update(self, n: int = 1) -> None:
-            self.n += n
-
-        def close(self) -> None:
-            pass
 
     def in_turn(planned, workers):  # the workers' path, without starting processes
         for p in planned:
             yield p, sweeps.execute(p.task)
 
-    monkeypatch.setattr(tqdm.auto, "tqdm", Bar)
     monkeypatch.setattr(sweeps, "run_local", in_turn)
     out, spec = tmp_path / "out", write(tmp_path, TINY)
     assert main(["sweep", str(spec), "--out", str(out), "--workers", workers]) == 0
     more = write(tmp_path, TINY.replace("seeds = [3, 4]", "seeds = [3, 4, 5]"))
     assert main(["sweep", str(more), "--out", str(out), "--workers", workers, "--force"]) == 0
     # the second: a seed more, its four tasks of the first two seeds stored already
-    assert [(b.total, b.initial, b.n) for b in bars] == [(4, 0, 4), (6, 4, 6)]
+    assert [(b.total, b.initial, b.n) for b in progress_bars] == [(4, 0, 4), (6, 4, 6)]
 
 
 def test_a_sweep_files_plugin_files_are_found_beside_it_wherever_it_is_run(tmp_path, monkeypatch):
