@@ -240,6 +240,30 @@ def test_policy_parameters_and_seed_reach_the_model(app: Rendered) -> None:
     assert isinstance(s.rng, int)
 
 
+@pytest.mark.parametrize("name", ["default", "#1 corridor", "~ last"])
+def test_the_map_chosen_is_the_map_set_whatever_its_name(monkeypatch, tmp_path, name: str) -> None:
+    # Map names are data files' names: any text, some sorting before the world-layout entry.
+    from swarm_forage.paths import data_file
+    from swarm_forage.visualization import controls
+
+    monkeypatch.chdir(tmp_path)  # a map is also found as a file by its path
+    for other in ("#1 corridor", "~ last"):
+        (tmp_path / other).write_text(data_file("maps", "default.txt").read_text())
+    monkeypatch.setattr(controls, "map_names", lambda: ["default", "#1 corridor", "~ last"])
+    settings = solara.reactive(dict(SMALL))
+    model = solara.reactive(AppModel(SMALL))
+    page = solara.AppLayout(children=[ForageApp(model, settings, solara.reactive(View()))])
+    _, rc = solara.render(page, handle_error=False)
+    try:
+        choose = rc.find(v.Select, label="map").widget
+        choose.v_model = name
+        assert settings.value["map"] == name
+        choose.v_model = controls.WORLD_LAYOUT
+        assert settings.value["map"] is None  # the world's own layout: no map file
+    finally:
+        rc.close()
+
+
 def test_bad_settings_show_the_message_and_the_model_plays_on(app: Rendered) -> None:
     app.button("▶").click()
     n0 = app.field(v.TextField, "N0 (initial list size)")

@@ -288,6 +288,86 @@ def test_a_sweep_given_a_scheduler_runs_its_tasks_on_the_clusters_workers(tmp_pa
             assert executed() - before == tasks  # each task once, on a worker of the cluster
 
 
+class _Scheduler:
+    """Enough of a ``distributed.Client`` and its ``as_completed`` to watch run_dask's window:
+    futures finish in the order they were sent, each when run_dask asks for the next."""
+
+    def __init__(self, threads: int) -> None:
+        self.threads, self.asked, self.sent, self.in_flight, self.most = threads, 0, [], 0, 0
+        self.closed = False
+
+    def nthreads(self) -> dict[str, int]:
+        self.asked += 1
+        return {f"worker-{i}": 1 for i in range(self.threads)}
+
+    def submit(self, fn, task, key: str, pure: bool):
+        self.sent.append(task)
+        self.in_flight += 1
+        self.most = max(self.most, self.in_flight)
+        return _Future(self, key, task)
+
+    def close(self) -> None:
+        self.closed = True
+
+    def as_completed(self):
+        return _Finished()
+
+
+class _Future:
+    def __init__(self, scheduler: _Scheduler, key: str, task) -> None:
+        self.scheduler, self.key, self.task = scheduler, key, task
+
+    def result(self):
+        return {"task": self.task}
+
+    def release(self) -> None:
+        self.scheduler.in_flight -= 1
+
+
+class _Finished(list):
+    def add(self, future) -> None:
+        self.append(future)
+
+    def __iter__(self):
+        while self:
+            yield self.pop(0)
+
+
+def test_a_cluster_keeps_twice_its_threads_in_flight_rechecked_every_few_seconds(monkeypatch):
+    """run_dask sends tasks in the sweep's order, with about twice as many in flight as the
+    cluster has threads (4 at least), and asks the scheduler again only every 5 s or more."""
+    distributed = pytest.importorskip(
+        "distributed", reason="needs dask.distributed: pip install -e '.[cluster]'"
+    )
+    from types import SimpleNamespace
+
+    clock = [1000.0]
+    monkeypatch.setattr(sweeps.time, "monotonic", lambda: clock[0])
+    planned = [SimpleNamespace(task=i, key=f"t{i}") for i in range(60)]
+    for threads, window in ((1, 4), (3, 6)):
+        cluster = _Scheduler(threads)
+        monkeypatch.setattr(distributed, "as_completed", cluster.as_completed)
+        done = [(p.key, r["task"]) for p, r in sweeps.run_dask(planned, cluster)]
+        assert done == [(f"t{i}", i) for i in range(60)]  # every task once, in order
+        assert cluster.sent == list(range(60)) and cluster.closed
+        assert cluster.most == window and cluster.asked == 1  # the clock stood still
+
+    cluster = _Scheduler(3)  # workers join while the sweep runs, then leave, as time passes
+    monkeypatch.setattr(distributed, "as_completed", cluster.as_completed)
+    for n, _ in enumerate(sweeps.run_dask(planned, cluster)):
+        if n == 10:
+            cluster.threads, clock[0] = 10, clock[0] + 4.9
+        if n == 20:
+            assert (cluster.most, cluster.asked) == (6, 1)  # not yet rechecked
+            clock[0] += 0.2
+        if n == 30:
+            assert (cluster.most, cluster.asked) == (20, 2)
+            cluster.threads, clock[0] = 1, clock[0] + 5.1
+        if n == 50:
+            assert cluster.in_flight < 4  # no more sent until the window has room again
+    assert cluster.asked == 3
+
+
 def test_a_dask_worker_sigkilled_mid_sweep_leaves_a_complete_store_and_the_local_export(
     tmp_path, reference
 ):
