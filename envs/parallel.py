@@ -86,11 +86,12 @@ class ForagingParallelEnv(OnTask, ParallelEnv):
         if not isinstance(actions, dict):
             raise UsageError(f"actions must be a dict of agent -> action, not {actions!r}")
         if actions.keys() != self._live:
-            missing = sorted(self._live - set(actions))
+            missing = ", ".join(sorted(self._live - set(actions)))
             if missing:
-                raise UsageError(f"no action for {missing[0]} (every live agent acts each round)")
+                raise UsageError(f"no action for {missing} (every live agent acts each round)")
             unknown = sorted(str(a) for a in set(actions) - self._live)
-            raise UsageError(f"{unknown[0]} is not an agent of this episode")
+            verb = "is not an agent" if len(unknown) == 1 else "are not agents"
+            raise UsageError(f"{', '.join(unknown)} {verb} of this episode")
         chosen = self._actions
         for i, agent in enumerate(agents):
             chosen[i] = action_value(agent, actions[agent])

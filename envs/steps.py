@@ -45,6 +45,8 @@ from swarm_forage.model.rules import (
 
 #: Channels of the local view, in order (``local_view``).
 VIEW_CHANNELS = ("walls", "pucks", "robots", "home", "carrying")
+#: The shape of what ``select`` fills: per action (``model.rules.ACTIONS``), the state (x, z, G)
+SIGHT = (4, 3)
 
 
 # --- the turns -------------------------------------------------------------------------------

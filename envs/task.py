@@ -112,8 +112,8 @@ class Task:
         self.rng: np.random.Generator | None = None
         self.handle = (0, 0, 0, 0, 0)
         self.sets = 0  # seeded resets so far: a new set each
-        self.sight = np.zeros((4, 3), np.int64)  # the parallel round's scratch
-        self.sights = Slab((4, 3), np.int64)  # infos' sight arrays
+        self.sight = np.zeros(steps.SIGHT, np.int64)  # the parallel round's scratch
+        self.sights = Slab(steps.SIGHT, np.int64)  # infos' sight arrays
         if observation == "state":
             self.seen = Slab((3,), np.int64)  # observations made ahead (ForagingEnv.step)
         else:

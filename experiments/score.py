@@ -239,13 +239,14 @@ def findings(reference: pd.DataFrame, policies: list[str]) -> list[Finding]:
 
 
 def holm(p_values: list[float]) -> list[float]:
-    """Holm-Bonferroni adjusted p-values (step-down, monotone), in the input order."""
-    order = sorted(range(len(p_values)), key=lambda k: p_values[k])
+    """Holm-Bonferroni adjusted p-values (step-down, monotone), in the input order. A NaN (no
+    test could be made) counts as 1, and is ranked so: NaN would leave the sort's order undefined."""
+    p_values = [1.0 if math.isnan(p) else p for p in p_values]
+    order = sorted(range(len(p_values)), key=p_values.__getitem__)
     adjusted = [1.0] * len(p_values)
     running = 0.0
     for rank, k in enumerate(order):
-        p = p_values[k] if not math.isnan(p_values[k]) else 1.0
-        running = max(running, min(1.0, (len(p_values) - rank) * p))
+        running = max(running, min(1.0, (len(p_values) - rank) * p_values[k]))
         adjusted[k] = running
     return adjusted
 

@@ -170,6 +170,21 @@ def test_play_waits_out_each_frames_time_before_the_next(app: Rendered, monkeypa
     assert app.model.value.set_step == 1
 
 
+def test_play_waits_while_the_page_is_away_and_goes_on_when_it_is_back(
+    app: Rendered, monkeypatch
+) -> None:
+    from swarm_forage.visualization import app as served
+
+    connected = [False]
+    monkeypatch.setattr(served, "_connected", lambda: connected[0])
+    app.button("▶").click()
+    time.sleep(0.8)  # more than one of its checks for the page
+    assert app.model.value.set_step == 0  # no page to show frames to: no steps taken
+    connected[0] = True
+    wait_for(lambda: app.model.value.set_step > 0, seconds=20)  # back: play goes on
+    app.button("❚❚").click()
+
+
 def test_play_stops_at_the_end_of_the_set(app: Rendered) -> None:
     app.field(v.Select, "steps per frame").v_model = 50
     app.button("▶").click()
@@ -277,6 +292,25 @@ def test_bad_settings_show_the_message_and_the_model_plays_on(app: Rendered) -> 
     app.button("❚❚").click()
     app.button("Reset").click()
     assert app.model.value.scenario.n0 == 7  # the last valid settings
+
+
+@pytest.mark.parametrize(
+    ("overlay", "subject"),
+    [
+        ("max-q-0", "the best action's value"),
+        ("max-q-1", "the best action's value"),
+        ("visited", "cells visited this run"),
+        ("tabu", "on its tabu list"),
+    ],
+)
+def test_an_overlays_note_says_what_it_shows_and_whose_it_is(overlay: str, subject: str) -> None:
+    from swarm_forage.visualization.live import note
+    from swarm_forage.visualization.overlays import ROBOT_OVERLAYS
+
+    text = note(View(overlay, 2), shown=np.zeros((2, 2)))
+    assert subject in text
+    assert text.startswith("robot 2: ") == (overlay in ROBOT_OVERLAYS)
+    assert note(View(overlay, 2), shown=None) == ""  # nothing shown, nothing to read
 
 
 def test_overlays_change_the_arena_and_follow_the_policy(app: Rendered) -> None:
@@ -399,6 +433,45 @@ def test_pages_that_played_leave_nothing_alive_once_closed() -> None:
         return not alive and not playing
 
     wait_for(freed, seconds=30)
+
+
+def test_a_closed_page_has_the_freed_memory_given_back_to_the_system(monkeypatch) -> None:
+    """glibc keeps freed pages for reuse: after a tab closes the server collects, then asks
+    malloc_trim to give back all it can, with no pad kept (README, "The app's memory")."""
+    from swarm_forage.visualization import app as served
+
+    trims: list[int] = []
+    monkeypatch.setattr(served, "_TRIM", trims.append)
+    rc = solara.render(solara.AppLayout(children=[Page()]), handle_error=False)[1]
+    rc.close()
+    wait_for(lambda: trims, seconds=10)  # (an earlier test's closed page may trim too)
+    assert set(trims) == {0}
+
+
+@pytest.mark.parametrize(
+    ("pages", "connected"),
+    [
+        (["connected"], True),
+        (["disconnected"], False),
+        (["closed"], False),
+        (["closed", "connected"], True),  # the tab open in a second page
+        ([], True),  # no page known yet: play
+    ],
+)
+def test_a_tab_counts_as_connected_while_one_of_its_pages_is(monkeypatch, pages, connected):
+    """Play pauses while no page of the tab is connected (a closed or lost browser page)."""
+    from types import SimpleNamespace
+
+    from solara.server import kernel_context
+
+    from swarm_forage.visualization import app as served
+
+    status = {f"page-{i}": kernel_context.PageStatus(p) for i, p in enumerate(pages)}
+    monkeypatch.setattr(kernel_context, "has_current_context", lambda: True)
+    monkeypatch.setattr(
+        kernel_context, "get_current_context", lambda: SimpleNamespace(page_status=status)
+    )
+    assert served._connected() is connected
 
 
 def test_the_run_series_is_what_the_datacollector_records() -> None:

@@ -51,6 +51,32 @@ def test_run_writes_the_per_run_csv_and_provenance(tmp_path, capsys):
     assert meta["swarm_forage_version"]
 
 
+def test_provenance_names_the_commit_of_the_checkout_or_none_outside_one(tmp_path, monkeypatch):
+    """Results carry the git commit of the source tree they came from; an install that is not
+    a checkout says so (None), rather than an empty or a made-up name."""
+    import shutil
+    import subprocess
+
+    from swarm_forage.experiments import tables
+
+    if shutil.which("git") is None:
+        pytest.skip("needs git")
+    outside = tmp_path / "installed"
+    outside.mkdir()
+    monkeypatch.setenv("GIT_CEILING_DIRECTORIES", str(tmp_path))  # no checkout above it
+    monkeypatch.setattr(tables, "ROOT", outside)
+    assert tables.provenance()["git_commit"] is None
+    checkout = tmp_path / "checkout"
+    git = ["git", "-C", str(checkout), "-c", "user.name=t", "-c", "user.email=t@t"]
+    subprocess.run(["git", "init", "-q", str(checkout)], check=True)
+    subprocess.run([*git, "commit", "-q", "--allow-empty", "-m", "one"], check=True)
+    head = subprocess.run(
+        [*git, "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True
+    ).stdout.strip()
+    monkeypatch.setattr(tables, "ROOT", checkout)
+    assert tables.provenance()["git_commit"] == head
+
+
 def test_run_on_either_engine_gives_the_same_numbers(tmp_path):
     for engine in ("kernel", "mesa"):
         assert (
@@ -301,6 +327,26 @@ def test_reproduces_defaults_are_the_papers_protocol_as_the_readme_gives_it():
     sets, runs, steps = map(int, found.groups())
     assert (FULL["sets"], FULL["runs"], FULL["steps_per_run"]) == (sets, runs, steps)
     assert (sets, runs, steps) == (10, 40, 30_000)
+
+
+def test_reproduce_quick_runs_the_small_preset_its_help_gives(tmp_path, capsys):
+    """--quick without --sets, --runs or --steps: the preset ``forage reproduce --help`` gives
+    (2 sets x 5 runs x 3000 steps); without --quick, the paper's (above)."""
+    import re
+
+    with pytest.raises(SystemExit):
+        main(["reproduce", "--help"])
+    found = re.search(r"(\d+) sets x (\d+) runs x (\d+) steps", capsys.readouterr().out)
+    assert found, "--quick's help gives its preset"
+    sets, runs, steps = map(int, found.groups())
+    out = tmp_path / "quick"
+    args = ["reproduce", "--quick", "--policies", "greedy", "--workers", "1", "--out", str(out)]
+    assert main(args) == 0
+    stored = pd.read_csv(out / "runs.csv")
+    assert stored.groupby("set")["run"].nunique().to_dict() == dict.fromkeys(
+        range(1, sets + 1), runs
+    )
+    assert f"{sets} sets x {runs} runs x up to {steps} steps" in (out / "table1.md").read_text()
 
 
 @pytest.mark.parametrize("runs", [2, 13, 20, 23])

@@ -264,10 +264,14 @@ def test_bad_actions_and_calls_out_of_order_get_one_clear_sentence():
     with pytest.raises(UsageError, match="call reset"):
         parallel.step({})
     parallel.reset(seed=0)
-    with pytest.raises(UsageError, match="no action for robot_2"):
+    with pytest.raises(UsageError, match=r"^no action for robot_2 \("):
         parallel.step({"robot_0": 0, "robot_1": 0})
-    with pytest.raises(UsageError, match="robot_9 is not an agent"):
+    with pytest.raises(UsageError, match=r"^no action for robot_0, robot_2 \("):  # every one
+        parallel.step({"robot_1": 0})
+    with pytest.raises(UsageError, match=r"^robot_9 is not an agent"):
         parallel.step({"robot_0": 0, "robot_1": 0, "robot_2": 0, "robot_9": 0})
+    with pytest.raises(UsageError, match=r"^robot_8, robot_9 are not agents of this episode$"):
+        parallel.step({"robot_0": 0, "robot_1": 0, "robot_2": 0, "robot_9": 0, "robot_8": 0})
     with pytest.raises(UsageError, match="robot_1's action must be 0-3"):
         parallel.step({"robot_0": 0, "robot_1": 7, "robot_2": 0})
 
@@ -366,6 +370,24 @@ def test_only_human_mode_prints_and_it_prints_the_map_at_reset(make, capsys):
             assert printed == f"{task.text()}\n" if alone else "carrying a puck" in printed
         else:
             assert printed == "", mode
+
+
+def test_human_mode_prints_the_map_once_a_round_after_its_last_robot(capsys):
+    """Stepping in human mode shows the arena as each round closes: the AEC env after the
+    round's last robot (not after each robot), the parallel env after each of its rounds."""
+    env = foraging_v0.env(render_mode="human", robots=3, max_cycles=50)
+    env.reset(seed=3)
+    for _ in range(2):  # two rounds
+        for k in range(3):
+            capsys.readouterr()
+            env.step(0)
+            printed = capsys.readouterr().out
+            assert printed == (f"{env.task.text()}\n" if k == 2 else ""), k
+    parallel = foraging_v0.parallel_env(render_mode="human", robots=3, max_cycles=50)
+    parallel.reset(seed=3)
+    capsys.readouterr()
+    parallel.step(dict.fromkeys(parallel.agents, 0))
+    assert capsys.readouterr().out == f"{parallel.task.text()}\n"
 
 
 def test_a_round_closes_after_its_last_robot_however_large_the_swarm():

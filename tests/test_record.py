@@ -57,6 +57,9 @@ def test_record_writes_an_mp4_that_reads_back(tmp_path: Path) -> None:
     assert done.shape[0] % 2 == 0 and done.shape[1] % 2 == 0
     reader.close()
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary left
+    (tmp_path / "other").touch()  # a video's permissions are any new file's (the umask's)
+    mode = (tmp_path / "other").stat().st_mode & 0o777
+    assert (tmp_path / "fifo.mp4").stat().st_mode & 0o777 == mode
 
 
 def test_record_writes_a_gif_side_by_side(tmp_path: Path) -> None:
@@ -173,7 +176,10 @@ def test_record_from_the_command_line(tmp_path: Path, capsys) -> None:
     assert code == 0
     said = capsys.readouterr().out
     assert f"wrote {out}" in said and "frames/s" in said
-    assert imageio.get_reader(out).count_frames() > 2
+    frames = imageio.get_reader(out).count_frames()
+    assert frames > 2
+    fps = 30  # --fps's default
+    assert f"{frames} frames of " in said and f"at {fps} frames/s ({frames / fps:.1f} s)" in said
 
 
 # --- forage run: the trajectory figure and the event log ---------------------------------------

@@ -11,10 +11,10 @@ from swarm_forage.model.state import COLLISIONS, PUCKS_HOME
 from tests.conftest import Bench
 
 
-def repel(b: Bench, rng: np.random.Generator) -> int:
+def repel(b: Bench, rng: np.random.Generator, i: int = 0) -> int:
     sim = b.sim
     grid = rules.cells(sim.site, sim.floor)
-    return rules.repulsion_action(grid, sim.swarm.pos, 0, sim.physics.repulsion_r2, rng)
+    return rules.repulsion_action(grid, sim.swarm.pos, i, sim.physics.repulsion_r2, rng)
 
 
 def test_picking_up_a_puck_pays_100_and_closes_the_gripper():
@@ -132,7 +132,8 @@ def test_repulsion_picks_the_free_cell_furthest_from_the_nearest_neighbour():
 
 
 def test_repulsion_finds_the_same_neighbours_in_a_large_swarm():
-    """The grid scan used for large swarms agrees with the position check of small ones."""
+    """The grid scan used for large swarms agrees with the position check of small ones, for
+    any robot of the swarm (its neighbours' numbers below or above its own)."""
     rng = np.random.default_rng(3)
     large = Bench(30, 30, robots=200)
     small = Bench(30, 30, robots=24)  # 2 * 24 <= 7 * 7: neighbours found by position
@@ -143,15 +144,16 @@ def test_repulsion_finds_the_same_neighbours_in_a_large_swarm():
         large.occupant[:] = -1
         large.pos[:] = pos
         large.occupant[pos[:, 0], pos[:, 1]] = np.arange(200)
-        # Small: only the robots within reach, by position; the rest far away.
-        near = [0] + [j for j in range(1, 200) if ((pos[j] - pos[0]) ** 2).sum() <= 9]
+        me = int(rng.integers(200))
+        # Small: only the robots within reach (``me`` among them), by position; the rest far.
+        near = [j for j in range(200) if ((pos[j] - pos[me]) ** 2).sum() <= 9]
         if len(near) > 24:
             continue
         small.occupant[:] = large.occupant
         small.pos[:] = 10_000
         small.pos[: len(near)] = pos[near]
-        a_large = repel(large, np.random.default_rng(5))
-        a_small = repel(small, np.random.default_rng(5))
+        a_large = repel(large, np.random.default_rng(5), me)
+        a_small = repel(small, np.random.default_rng(5), near.index(me))
         assert a_large == a_small
         checked += 1
     assert checked > 250

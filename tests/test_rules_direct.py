@@ -1159,3 +1159,48 @@ def test_a_number_too_large_for_its_kind_is_refused_in_one_line():
         PARAMETERS["alpha"].coerce(huge)
     with pytest.raises(ValueError, match=r"is not a whole number"):
         PARAMETERS["n0"].coerce("inf")
+
+
+# The rulebook's functions that are not rules themselves: the step's templates, which
+# ``specialise`` compiles once per engine with a policy's rules bound in, and the metrics'
+# registry, which is Python.
+NOT_RULES = {
+    "swarm_forage.model.rules": {"choose", "decide", "learn", "robot_step", "_unbound"},
+    "swarm_forage.model.metrics": {
+        "register_metric",
+        "unregister_metric",
+        "metric_names",
+        "get_metric",
+        "table_metrics",
+        "write_metric",
+        "compose",
+        "_unbound",
+    },
+}
+
+
+def test_every_function_of_the_rulebook_and_the_policies_is_a_compiled_rule():
+    """A rule is compiled for both drivers (``@rule``): one left plain Python would fail only
+    once compiled code calls it, which NUMBA_DISABLE_JIT=1 (the rules' mutation runs) hides."""
+    import inspect
+    import sys
+
+    from swarm_forage.agents.policies import REGISTRY
+
+    modules = [rules, metrics, *(sys.modules[p.__module__] for p in REGISTRY.values())]
+    checked = 0
+    for module in dict.fromkeys(modules):
+        for name, obj in vars(module).items():
+            fn = getattr(obj, "py_func", obj)
+            if not inspect.isfunction(fn) or fn.__module__ != module.__name__:
+                continue  # imported, or not a function
+            if fn.__name__ in NOT_RULES.get(module.__name__, ()):
+                continue  # (also under the names it is bound to, e.g. policy_choose)
+            assert hasattr(obj, "py_func"), f"{module.__name__}.{name} is not a rule"
+            checked += 1
+    for policy in REGISTRY.values():
+        for name, member in vars(policy).items():
+            if isinstance(member, staticmethod):  # the policy's compiled methods
+                assert hasattr(member.__func__, "py_func"), f"{policy.__name__}.{name}"
+                checked += 1
+    assert checked > 60

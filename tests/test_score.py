@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from hypothesis import given
+from hypothesis import example, given
 from hypothesis import strategies as st
 from scipy import stats
 
@@ -102,6 +102,18 @@ def test_worlds_are_the_combinations_of_varied_parameters(reference):
 
 def test_holm_adjusts_step_down():
     assert holm([0.01, 0.04, 0.03]) == pytest.approx([0.03, 0.06, 0.06])
+    assert holm([0.6, 0.2, 0.7]) == pytest.approx([1.0, 0.6, 1.0])  # 2 x 0.6 is capped at 1
+
+
+@given(st.lists(st.floats(0.0, 1.0) | st.just(math.nan), min_size=1, max_size=12))
+@example([0.25, math.nan, 0.0])  # found by it: a NaN left the sort's order undefined
+def test_holm_keeps_each_p_value_between_itself_and_1_and_the_order(p_values):
+    adjusted = holm(p_values)
+    raw = [1.0 if math.isnan(p) else p for p in p_values]  # no test: no evidence
+    assert all(p <= a <= 1.0 for p, a in zip(raw, adjusted, strict=True))
+    for i, j in itertools.permutations(range(len(raw)), 2):
+        if raw[i] < raw[j]:
+            assert adjusted[i] <= adjusted[j]
 
 
 def test_a_lead_needs_two_runs_on_each_side():
