@@ -138,6 +138,24 @@ def test_steps_per_frame_sets_how_far_a_step_goes(app: Rendered) -> None:
     assert app.frame.card_lines[1] == "Run 1/3 · step 20"
 
 
+def test_the_speeds_offered_go_from_single_steps_up_each_faster_than_the_last(
+    app: Rendered,
+) -> None:
+    """Steps per frame: from 1 (to follow a robot move by move) up to 1,000 (issue 17's high
+    speed), each choice more than the one before; Step moves the model on by the choice."""
+    offered = app.field(v.Select, "steps per frame").items
+    assert offered[0] == 1 and offered[-1] >= 1000
+    assert all(a < b for a, b in itertools.pairwise(offered))
+    # the 1-2-5 series, as on an instrument's dial: each step at most 2.5 times the last
+    assert all(int(str(n)[0]) in (1, 2, 5) and set(str(n)[1:]) <= {"0"} for n in offered)
+    assert all(b / a <= 2.5 for a, b in itertools.pairwise(offered))
+    for want in offered[:3]:
+        app.field(v.Select, "steps per frame").v_model = want
+        before = app.model.value.run_step
+        app.button("Step").click()
+        assert app.model.value.run_step == before + want
+
+
 def test_play_runs_until_paused_and_reports_its_speed(app: Rendered) -> None:
     app.field(v.Select, "steps per frame").v_model = 2
     app.button("▶").click()
@@ -665,6 +683,9 @@ def test_a_panels_grid_lines_are_at_its_plots_bottom_middle_and_top() -> None:
     assert [(float(a), float(b)) for a, b in rows] == [(y, y) for y in (y1, (y0 + y1) / 2, y0)]
     labels = re.findall(rf'<text x="{x0 - 4}" y="([\d.]+)" text-anchor="end">([^<]*)<', svg)
     assert [(float(y), text) for y, text in labels] == [(y1, "0"), ((y0 + y1) / 2, "2"), (y0, "4")]
+    small = charts.panel(width, height, np.arange(2.0), np.array([0, 1.0]), (0, 1), "t", "#000")
+    labels = re.findall(rf'<text x="{x0 - 4}" y="[\d.]+" text-anchor="end">([^<]*)<', small)
+    assert labels == ["0", "0.5", "1"]  # whole numbers as such, a fraction below 10 to a tenth
 
 
 def test_the_run_charts_panels_stack_under_its_heading_inside_it() -> None:

@@ -62,6 +62,31 @@ def test_record_writes_an_mp4_that_reads_back(tmp_path: Path) -> None:
     assert (tmp_path / "fifo.mp4").stat().st_mode & 0o777 == mode
 
 
+@pytest.mark.parametrize("move_steps", [1, 2, 5])
+def test_a_video_shows_a_frame_every_so_many_time_steps_whatever_a_move_takes(move_steps):
+    """``every`` counts time-steps, not rounds of moves: a run of 200 time-steps drawn every 20
+    is its first picture and then 10 frames, however many time-steps a move takes."""
+    scenario = {"policy": "greedy", "runs": 1, "steps_per_run": 200, "move_steps": move_steps}
+    plan = Plan(scenario, seed=1, runs=(1,), every=20, view=View())
+    assert digest(plan)[1] == 1 + 200 // 20
+
+
+def test_a_gif_too_large_to_hold_in_memory_is_refused_before_it_is(tmp_path, monkeypatch):
+    """Pillow writes a GIF's frames only at the end, a byte a pixel: once they would pass
+    ``GIF_BYTES`` the recording stops with one line naming the frames that fit, and leaves
+    no file."""
+    from swarm_forage.errors import UsageError
+    from swarm_forage.visualization import record as recording
+
+    plan = Plan(TINY, seed=1, runs=(1,), every=15, cell=8)
+    _, count, (height, width, _) = digest(plan)
+    assert count > 4
+    monkeypatch.setattr(recording, "GIF_BYTES", int(3.5 * height * width))  # 3 frames fit
+    with pytest.raises(UsageError, match="a GIF of more than 3 frames this size would not fit"):
+        record(plan, tmp_path / "big.gif", show_progress=False)
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_record_writes_a_gif_side_by_side(tmp_path: Path) -> None:
     plan = Plan(TINY, seed=1, runs=(1, 3), layout="side-by-side", every=15, cell=8)
     done = record(plan, tmp_path / "runs.gif", show_progress=False)
@@ -218,6 +243,20 @@ def test_a_set_where_nothing_happens_still_writes_its_event_log_beside_the_traje
     events = pd.read_csv(out / "events.csv")
     assert tuple(events.columns) == EVENT_COLUMNS and len(events) == 0
     assert (out / "trajectory.png").exists()
+
+
+@pytest.mark.parametrize("engine", ["kernel", "mesa"])
+def test_a_sets_events_are_handed_on_as_runs_end_and_an_empty_table_only_for_none(engine):
+    """observe_set's ``events``: each run's events with its end, never an empty frame for a
+    run without any; one empty table in all for a set where nothing happened."""
+    quiet = ForagingScenario(policy="greedy", runs=3, steps_per_run=1, robots=1)
+    handed: list[pd.DataFrame] = []
+    observe_set(quiet, 1, handed.append, engine)
+    assert [len(f) for f in handed] == [0] and tuple(handed[0].columns) == EVENT_COLUMNS
+    handed.clear()
+    busy = ForagingScenario(policy="greedy", runs=3, steps_per_run=400)
+    observe_set(busy, 1, handed.append, engine)
+    assert handed and all(len(f) for f in handed)
 
 
 @pytest.fixture

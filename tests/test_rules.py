@@ -138,25 +138,25 @@ def test_repulsion_finds_the_same_neighbours_in_a_large_swarm():
     large = Bench(30, 30, robots=200)
     small = Bench(30, 30, robots=24)  # 2 * 24 <= 7 * 7: neighbours found by position
     checked = 0
-    for _ in range(300):
+    for _ in range(30):
         cells = rng.choice(30 * 30, size=200, replace=False)
         pos = np.stack([cells // 30, cells % 30], axis=1).astype(np.int64)
         large.occupant[:] = -1
         large.pos[:] = pos
         large.occupant[pos[:, 0], pos[:, 1]] = np.arange(200)
-        me = int(rng.integers(200))
-        # Small: only the robots within reach (``me`` among them), by position; the rest far.
-        near = [j for j in range(200) if ((pos[j] - pos[me]) ** 2).sum() <= 9]
-        if len(near) > 24:
-            continue
         small.occupant[:] = large.occupant
-        small.pos[:] = 10_000
-        small.pos[: len(near)] = pos[near]
-        a_large = repel(large, np.random.default_rng(5), me)
-        a_small = repel(small, np.random.default_rng(5), near.index(me))
-        assert a_large == a_small
-        checked += 1
-    assert checked > 250
+        for me in range(200):  # robot 0 and robot 199 too
+            # Small: only the robots within reach (``me`` among them), by position; the rest far
+            near = np.flatnonzero(((pos - pos[me]) ** 2).sum(axis=1) <= 9)
+            if len(near) > 24:
+                continue
+            small.pos[:] = 10_000
+            small.pos[: len(near)] = pos[near]
+            a_large = repel(large, np.random.default_rng(5), me)
+            a_small = repel(small, np.random.default_rng(5), int(np.searchsorted(near, me)))
+            assert a_large == a_small
+            checked += 1
+    assert checked > 5000
 
 
 def test_mode_state_machine_follows_the_paper():

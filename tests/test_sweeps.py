@@ -868,6 +868,27 @@ def test_run_tasks_keeps_at_most_two_items_a_worker_in_flight_and_starts_them_in
     assert done == {k: k + 1 for k in items}
     assert submitted == items  # in the order given
     assert most[0] <= 2 * 3
+    submitted.clear()  # two items and two workers: both to the pool, run side by side
+    assert dict(protocol.run_tasks([7, 8], lambda k: k + 1, workers=2)) == {7: 8, 8: 9}
+    assert submitted == [7, 8]
+
+
+def test_a_store_keeps_the_time_it_was_made_through_every_claim(tmp_path, monkeypatch):
+    """Store.claim: ``created`` is written as the folder is made, and kept when it is claimed
+    again (a resumed sweep, or one taken over with force)."""
+    from swarm_forage.experiments import store as stores
+
+    clock = iter(["2026-01-01T00:00:00.000+00:00", "2026-06-01T00:00:00.000+00:00"])
+    monkeypatch.setattr(stores, "now", lambda: next(clock))
+    meta = {"sweep_hash": "ab" * 20, "name": "tiny", "engine": "kernel"}
+    (tmp_path / "out").mkdir()
+    store = stores.Store(tmp_path / "out")
+    store.claim(meta)
+    assert store.meta()["created"] == "2026-01-01T00:00:00.000+00:00"
+    store.claim(meta)
+    store.claim({**meta, "sweep_hash": "cd" * 20}, force=True)
+    assert store.meta()["created"] == "2026-01-01T00:00:00.000+00:00"
+    store.close()
 
 
 @pytest.mark.parametrize(("first", "then"), [("kernel", "mesa"), ("mesa", "kernel")])

@@ -16,7 +16,7 @@ from swarm_forage.visualization.scene import View
 from swarm_forage.visualization.session import AppModel, map_names, problem, world_names
 
 WORLD_LAYOUT = "(the world's layout)"
-#: the choices of "steps per frame": 1 to 1,000 rounds between two pictures
+#: the choices of "steps per frame": 1 to 1,000 rounds between two pictures, in the 1-2-5 series
 STEPS_PER_FRAME = (1, 2, 5, 10, 20, 50, 100, 200, 500, 1000)
 #: the parameters set with a slider; each slider's ends, label and value come from the
 #: parameter's declaration (``Param``): see ``slider_range``
