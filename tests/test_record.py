@@ -246,7 +246,7 @@ def test_a_set_where_nothing_happens_still_writes_its_event_log_beside_the_traje
 
 
 @pytest.mark.parametrize("engine", ["kernel", "mesa"])
-def test_a_sets_events_are_handed_on_as_runs_end_and_an_empty_table_only_for_none(engine):
+def test_a_watched_sets_events_are_handed_on_as_runs_end_and_an_empty_table_only_for_none(engine):
     """observe_set's ``events``: each run's events with its end, never an empty frame for a
     run without any; one empty table in all for a set where nothing happened."""
     quiet = ForagingScenario(policy="greedy", runs=3, steps_per_run=1, robots=1)
