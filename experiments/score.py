@@ -240,7 +240,7 @@ def findings(reference: pd.DataFrame, policies: list[str]) -> list[Finding]:
 
 def holm(p_values: list[float]) -> list[float]:
     """Holm-Bonferroni adjusted p-values (step-down, monotone), in the input order. A NaN (no
-    test could be made) counts as 1, and is ranked so: NaN would leave the sort's order undefined."""
+    test could be made) counts as 1, and is ranked so: a NaN leaves the sort's order undefined."""
     p_values = [1.0 if math.isnan(p) else p for p in p_values]
     order = sorted(range(len(p_values)), key=p_values.__getitem__)
     adjusted = [1.0] * len(p_values)

@@ -238,6 +238,7 @@ def test_bad_actions_and_calls_out_of_order_get_one_clear_sentence():
     agent = env.agent_selection
     for bad, says in [
         (4, r"must be 0-3 \(NORTH, SOUTH, EAST, WEST\), not 4$"),
+        (7, "must be 0-3 .*, not 7$"),
         (-1, "must be 0-3 .*, not -1$"),
         (1.5, r"must be an integer .*, not 1.5 \(float\)$"),
         ("NORTH", r"must be an integer .*, not 'NORTH' \(str\)$"),

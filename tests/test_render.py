@@ -149,6 +149,14 @@ def test_the_colour_bar_shares_the_frames_scale():
     values[5, 3] = 99.0  # under the box: not part of the scale
     fixed = r.scaled(Overlay(values, label="max Q"))
     assert (fixed.low, fixed.high) == (-3.0, values[5, 2])
+    below = r.scaled(Overlay(values - 100.0, label="max Q"))  # Q values all below 0 (costs)
+    assert (below.low, below.high) == (-103.0, values[5, 2] - 100.0)
+    above = r.scaled(Overlay(values + 100.0, label="max Q"))
+    assert (above.low, above.high) == (97.0, values[5, 2] + 100.0)
+    nothing = np.full((6, 4), np.nan)  # no values: a finite scale, whichever end is fixed
+    for low, high in [(None, None), (0.0, None), (None, 5.0)]:
+        empty = r.scaled(Overlay(nothing, low, high, label="n"))
+        assert np.isfinite([empty.low, empty.high]).all() and empty.low < empty.high
     bar = picture.colour_bar(r, fixed, width=200)
     assert bar.shape == (42, 200, 3)
     assert tuple(bar[22, 4]) == tuple(VIRIDIS[0]) and tuple(bar[22, 195]) == tuple(VIRIDIS[255])

@@ -455,6 +455,36 @@ def of(runs: pd.DataFrame, metric: str) -> float:
     return float(runs.sort_values("run").groupby("set")[source].last().mean())
 
 
+def test_the_verdict_shows_the_best_reading_only_where_it_is_not_the_tables_own(tmp_path):
+    """Of several readings of a column (exploration: six metrics), the verdict shows the
+    table's own, then the best one only if that is another."""
+    from swarm_forage.experiments.score import verdict_lines
+
+    path = tmp_path / "ref.csv"
+    path.write_text(
+        REFERENCE.replace(",collisions\n", ",collisions,exploration\n")
+        .replace("A,10,8\n", "A,10,8,30\n")
+        .replace("B,5,4\n", "B,5,4,20\n")
+        .replace("C,2.5,2\n", "C,2.5,2,10\n")
+        .replace("R,,\n", "R,,,\n")
+    )
+    reference = load_reference(path)
+    runs = runs_frame()
+    rank = {"A": 3.0, "B": 2.0, "C": 1.0}  # explored area ranks the policies as the paper
+    runs["explored_area"] = runs["policy"].map(rank) + 0.01 * runs["set"]
+    for name in ("explored_states", "explored_states_cumulative", "explored_area_cumulative"):
+        runs[name] = 4.0 - runs["explored_area"]  # these the other way round
+    best = score(runs, reference).iloc[0]
+    assert best["measure_exploration"] == "explored_area"
+    own = {"pucks_home": "pucks_home", "collisions": "collisions"}
+    lines = verdict_lines(runs, {**own, "exploration": "explored_area"}, reference)
+    assert lines[0].startswith("verdict (forage score)")
+    assert not [line for line in lines if line.startswith("best reading")]
+    lines = verdict_lines(runs, {**own, "exploration": "explored_states"}, reference)
+    assert lines[0].startswith("verdict (forage score)")
+    assert [line for line in lines if line.startswith("best reading")] != []
+
+
 def test_the_verdict_is_the_score_of_the_tables_own_reading_then_the_best(reference):
     from swarm_forage.experiments.score import verdict_lines
 
@@ -592,3 +622,21 @@ def test_a_claims_leader_is_judged_against_the_other_policies_not_itself():
     claim = Finding("pucks_home", named, True)
     row = _judge(per_set, reference, list(per_set), [claim], {"pucks_home": "pucks_home"}, 0.05)
     assert row[f"held_{claim.key}"] and row["findings_held"] == 1
+
+
+def test_a_sweep_folder_is_read_from_its_store_and_named_by_it_when_it_cannot_be(tmp_path):
+    """load_results of a sweep folder: the runs its sweep.sqlite holds, and a store that is
+    not a database is one line naming that file."""
+    from swarm_forage.errors import UsageError
+    from swarm_forage.experiments.score import load_results
+    from tests.test_sweeps import TINY, write
+
+    out = tmp_path / "sweep"
+    assert main(["sweep", str(write(tmp_path, TINY)), "--out", str(out), "--workers", "1"]) == 0
+    runs = load_results(out)
+    assert len(runs) > 0 and {"policy", "set", "seed", "run"} <= set(runs.columns)
+    broken = tmp_path / "broken"
+    broken.mkdir()
+    (broken / "sweep.sqlite").write_text("not a database")
+    with pytest.raises(UsageError, match=f"^cannot read {broken / 'sweep.sqlite'}: "):
+        load_results(broken)

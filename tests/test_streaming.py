@@ -379,6 +379,29 @@ def test_ctrl_c_in_reproduce_keeps_the_stored_sets(tmp_path, capsys, monkeypatch
     assert "2 sets stored already" in capsys.readouterr().err
 
 
+def test_an_interrupted_reproduce_resumed_counts_the_sets_it_found_stored(tmp_path, monkeypatch):
+    """Reproduction.sets_resumed: the sets of the plan stored before this call (here 1 of 4,
+    the one that finished before Ctrl-C), not run again."""
+    import swarm_forage.experiments.sweeps as rep
+    from swarm_forage.experiments.reproduce import reproduce
+
+    calls = []
+
+    def flaky(task):
+        calls.append(task)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return stream_task(task)
+
+    args = {"sets": 4, "runs": 2, "steps_per_run": 30, "policies": ["greedy"], "workers": 1}
+    monkeypatch.setattr(rep, "stream_task", flaky)
+    first = reproduce(**args, out=tmp_path / "rep")
+    assert not first.complete and (first.sets_planned, first.sets_done) == (4, 1)
+    monkeypatch.setattr(rep, "stream_task", stream_task)
+    again = reproduce(**args, out=tmp_path / "rep")
+    assert again.complete and (again.sets_planned, again.sets_resumed) == (4, 1)
+
+
 OLD_REPRODUCE = ["reproduce", "--policies", "greedy", "fifo-list", "--sets", "3", "--runs", "2"]
 OLD_REPRODUCE += ["--steps", "200", "--seed", "7", "--param", "epsilon=0.2", "--workers", "1"]
 

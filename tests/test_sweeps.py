@@ -186,6 +186,12 @@ def test_a_spec_written_as_toml_reads_back_to_the_same_spec_and_tasks(tmp_path):
     # seeds spawned from a root are written as the count and the root, and spawn the same
     root = parse_spec({"sweep": {"seeds": 3, "root_seed": 11}}).to_toml()
     assert "seeds = 3\nroot_seed = 11\n" in root
+    # any other seeds as their list, even beside a root (a spec made in Python, not parsed)
+    from dataclasses import replace
+
+    for seeds in [(0,), (0, 1, 2), (2**63 - 1,)]:
+        other = replace(parse_spec({"sweep": {"seeds": 3, "root_seed": 11}}), seeds=seeds)
+        assert load_spec(write(tmp_path, other.to_toml())).seeds == seeds
     assert [p.key for p in load_spec(write(tmp_path, root)).plan()] == [
         p.key for p in parse_spec({"sweep": {"seeds": 3, "root_seed": 11}}).plan()
     ]
@@ -871,6 +877,14 @@ def test_run_tasks_keeps_at_most_two_items_a_worker_in_flight_and_starts_them_in
     submitted.clear()  # two items and two workers: both to the pool, run side by side
     assert dict(protocol.run_tasks([7, 8], lambda k: k + 1, workers=2)) == {7: 8, 8: 9}
     assert submitted == [7, 8]
+
+
+@pytest.mark.parametrize("plugins", ["lab_extras.py", "json", [1], [""], ["json", None], {}])
+def test_a_sweep_files_plugins_that_are_not_a_list_of_names_are_refused(plugins):
+    """[sweep] plugins: a list of module names or files; a bare string (whose letters would
+    otherwise be taken for modules), a number or an empty name is one clear line."""
+    with pytest.raises(SpecError, match=r"^\[sweep\] plugins = .* must be a list of module"):
+        parse_spec({"sweep": {"seeds": 1, "plugins": plugins}})
 
 
 def test_a_store_keeps_the_time_it_was_made_through_every_claim(tmp_path, monkeypatch):

@@ -107,7 +107,7 @@ class Overlay:
 class Renderer:
     """Draws one world at ``cell`` pixels a cell; ``frame(...)`` is an (H, W, 3) uint8 array."""
 
-    def __init__(self, obstacle: np.ndarray, home: np.ndarray, cell: int = 16) -> None:
+    def __init__(self, obstacle: np.ndarray, home: np.ndarray, cell: int) -> None:
         if cell < 4:
             raise ValueError(f"cell = {cell} pixels is too small to draw a robot (at least 4)")
         self.cell = cell
