@@ -157,6 +157,7 @@ def test_the_colour_bar_shares_the_frames_scale():
     for low, high in [(None, None), (0.0, None), (None, 5.0)]:
         empty = r.scaled(Overlay(nothing, low, high, label="n"))
         assert np.isfinite([empty.low, empty.high]).all() and empty.low < empty.high
+        assert (empty.low, empty.high) == (0.0, 1.0)  # nothing to show: the unit scale
     bar = picture.colour_bar(r, fixed, width=200)
     assert bar.shape == (42, 200, 3)
     assert tuple(bar[22, 4]) == tuple(VIRIDIS[0]) and tuple(bar[22, 195]) == tuple(VIRIDIS[255])

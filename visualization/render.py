@@ -173,7 +173,9 @@ class Renderer:
         blocks[where] = np.where(self._drawn[kind], self._sprites[kind], blocks[where])
 
     def scaled(self, overlay: Overlay) -> Overlay:
-        """``overlay`` with its colour scale fixed: the frame and its colour bar share it."""
+        """``overlay`` with its colour scale fixed: the frame and its colour bar share it. An
+        unfixed end is the values' least or greatest over free cells; with no values to
+        scale, the unit scale 0-1."""
         if overlay.low is not None and overlay.high is not None:
             return overlay
         values = np.asarray(overlay.values, dtype=np.float64)
