@@ -203,6 +203,19 @@ def test_play_waits_while_the_page_is_away_and_goes_on_when_it_is_back(
     app.button("❚❚").click()
 
 
+def test_the_frame_rate_cap_is_the_one_the_readme_gives() -> None:
+    """Play waits out a frame's time (above): FRAME_S, at most so many frames a second, as
+    the README's line on ``forage app`` says."""
+    from pathlib import Path
+
+    from swarm_forage.visualization import app as served
+
+    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    said = re.search(r"steps a frame, at most (\d+) frames a second", readme)
+    assert said, "the README's line on forage app gives the frame rate cap"
+    assert served.FRAME_S == pytest.approx(1 / int(said.group(1)))
+
+
 def test_play_stops_at_the_end_of_the_set(app: Rendered) -> None:
     app.field(v.Select, "steps per frame").v_model = 50
     app.button("▶").click()

@@ -259,6 +259,17 @@ def test_a_watched_sets_events_are_handed_on_as_runs_end_and_an_empty_table_only
     assert handed and all(len(f) for f in handed)
 
 
+@pytest.mark.parametrize("engine", ["kernel", "mesa"])
+def test_a_watched_sets_chunks_number_its_runs_from_1_in_order(engine):
+    """Watch.chunks: the runs come a few at a time as they end; together, numbered 1 to N."""
+    from swarm_forage.experiments.observe import Watch
+
+    scenario = ForagingScenario(policy="greedy", runs=5, steps_per_run=3000)
+    chunks = list(Watch(scenario, 1, engine, None).chunks())
+    assert len(chunks) > 2  # several chunks, so that some start after an odd number of runs
+    assert pd.concat(chunks)["run"].tolist() == list(range(1, 6))
+
+
 @pytest.fixture
 def saved_figures(monkeypatch) -> list:
     """The figures ``experiments.figures`` saves, with their dpi, kept for a test to inspect."""

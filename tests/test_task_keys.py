@@ -200,6 +200,20 @@ def as_if_computed_by(db: Path, rulebook: str) -> None:
             con.execute("UPDATE runs SET task = ? WHERE task = ?", (new, old))
 
 
+def test_one_task_stored_by_other_rules_is_said_in_the_singular(tmp_path, capsys):
+    one = TINY.replace("seeds = [3, 4]", "seeds = [3]").replace(', "fifo-list"]', "]")
+    out = tmp_path / "out"
+    command = ["sweep", str(write(tmp_path, one)), "--out", str(out), "--workers", "1"]
+    assert main(command) == 0
+    as_if_computed_by(out / "sweep.sqlite", OTHER_RULES)
+    capsys.readouterr()
+    assert main(command) == 0
+    assert (
+        "1 stored task was computed by another version of the rules; recomputing it "
+        "(the old rows stay in sweep.sqlite)"
+    ) in capsys.readouterr().err
+
+
 def test_a_sweep_stored_by_other_rules_is_recomputed_on_resume_saying_why(tmp_path, capsys):
     """When the rulebook's digest changes, a resumed sweep reuses nothing it stored: every
     task is computed again, one line says why, and the old rows stay (labelled, apart)."""
