@@ -213,7 +213,7 @@ def test_the_frame_rate_cap_is_the_one_the_readme_gives() -> None:
     readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
     said = re.search(r"steps a frame, at most (\d+) frames a second", readme)
     assert said, "the README's line on forage app gives the frame rate cap"
-    assert served.FRAME_S == pytest.approx(1 / int(said.group(1)))
+    assert pytest.approx(1 / int(said.group(1))) == served.FRAME_S
 
 
 def test_play_stops_at_the_end_of_the_set(app: Rendered) -> None:
