@@ -319,6 +319,7 @@ def test_the_trajectory_figure_draws_each_cell_centred_on_its_coordinates(
     x - 0.5 to x + 0.5 and z - 0.5 to z + 0.5, so that the puck rings, drawn at the puck cells'
     coordinates, sit in the middle of their cells."""
     from matplotlib.collections import PathCollection
+    from matplotlib.contour import ContourSet
 
     from swarm_forage.experiments import figures
 
@@ -334,6 +335,14 @@ def test_the_trajectory_figure_draws_each_cell_centred_on_its_coordinates(
             assert image.get_array().shape == (height, width)  # one pixel a cell
     rings = [c for ax in panels for c in ax.collections if isinstance(c, PathCollection)]
     assert rings and all(np.array_equal(r.get_offsets(), seen.puck_cells) for r in rings)
+    # home outlined in every panel: a line around its cells, half a cell out from their centres
+    xs, zs = np.nonzero(seen.home)
+    for ax in panels:
+        [outline] = [c for c in ax.collections if isinstance(c, ContourSet)]
+        points = np.concatenate([p.vertices for p in outline.get_paths() if len(p.vertices)])
+        assert len(points) > 4
+        assert points[:, 0].min() >= xs.min() - 0.5 and points[:, 0].max() <= xs.max() + 0.5
+        assert points[:, 1].min() >= zs.min() - 0.5 and points[:, 1].max() <= zs.max() + 0.5
 
 
 def test_the_trajectory_figures_mode_panels_give_each_modes_share_of_robot_rounds(

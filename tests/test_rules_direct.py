@@ -576,6 +576,22 @@ def test_probability_matching_floor_comes_from_the_penalties_and_gamma():
         assert got == drawn(p, seed)
 
 
+def test_probability_matching_gives_p_min_to_any_action_below_the_floor_whichever_it_is():
+    """A Q below the floor weighs 0, as one at it (eq. 9's weights are never negative), for
+    each of the four actions."""
+    scenario = ForagingScenario(policy="probability-matching", gamma=0.6, p_min=0.05, **REWARDS)
+    params = ProbabilityMatching.pack(scenario)
+    for k in range(4):
+        q = params.floor + np.array([1.0, 2.0, 3.0, 1.5])  # weights of a few units
+        q[k] = params.floor - 0.5
+        w = np.maximum(q - params.floor, 0.0)
+        p = 0.05 + (1 - 4 * 0.05) * w / w.sum()
+        for seed in range(60):
+            me = robot(q)
+            got = ProbabilityMatching.choose(me, SIGHT, params, 0, np.random.default_rng(seed))
+            assert got == drawn(p, seed), (k, seed)
+
+
 def test_adaptive_pursuit_moves_at_beta_not_alpha_toward_its_own_p_min():
     scenario = ForagingScenario(policy="adaptive-pursuit", alpha=0.1, beta=0.3, p_min=0.05)
     params = AdaptivePursuit.pack(scenario)
