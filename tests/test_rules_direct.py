@@ -1220,3 +1220,25 @@ def test_every_function_of_the_rulebook_and_the_policies_is_a_compiled_rule():
                 assert hasattr(member.__func__, "py_func"), f"{policy.__name__}.{name}"
                 checked += 1
     assert checked > 60
+
+
+def test_a_parameter_whose_source_gives_the_papers_value_has_it_as_its_default():
+    """A declaration's ``source`` says where its value comes from ("eq. 6; 500 (section V)",
+    "section II-C; C = 5 (assumption A23)"): where it gives a number after the ';', that number
+    is the default, so that the paper's words and the code cannot drift apart."""
+    import re
+
+    from swarm_forage.agents.policies import REGISTRY
+    from swarm_forage.model.scenario import PARAMETERS
+
+    declared = {**PARAMETERS, **{p.name: p for c in REGISTRY.values() for p in c.PARAMS}}
+    checked = 0
+    for name, param in declared.items():
+        if param.kind not in (int, float) or ";" not in (param.source or ""):
+            continue
+        said = param.source.split(";", 1)[1]
+        numbers = [float(n) for n in re.findall(r"(?<![\w.])-?\d+(?:\.\d+)?(?![\w.])", said)]
+        if numbers:
+            assert param.default in numbers, (name, param.default, param.source)
+            checked += 1
+    assert checked >= 8
