@@ -356,18 +356,23 @@ def test_reproduce_refuses_a_sweeps_folder_and_leaves_it_alone(tmp_path, capsys)
     assert (out / "sweep.sqlite").read_bytes() == before
 
 
-def test_ctrl_c_in_reproduce_keeps_the_stored_sets(tmp_path, capsys, monkeypatch):
-    import swarm_forage.experiments.sweeps as rep  # reproduce runs through the sweeps' loop
-
+def ctrl_c_at(n: int):
+    """A stand-in for ``stream_task`` that runs tasks until the ``n``-th, where Ctrl-C comes."""
     calls = []
 
     def flaky(task):
         calls.append(task)
-        if len(calls) == 3:
+        if len(calls) == n:
             raise KeyboardInterrupt
         return stream_task(task)
 
-    monkeypatch.setattr(rep, "stream_task", flaky)
+    return flaky
+
+
+def test_ctrl_c_in_reproduce_keeps_the_stored_sets(tmp_path, capsys, monkeypatch):
+    import swarm_forage.experiments.sweeps as rep  # reproduce runs through the sweeps' loop
+
+    monkeypatch.setattr(rep, "stream_task", ctrl_c_at(3))
     out = tmp_path / "out"
     args = [*REPRODUCE, "--workers", "1", "--out", str(out)]
     assert main(args) == 130
@@ -385,16 +390,8 @@ def test_an_interrupted_reproduce_resumed_counts_the_sets_it_found_stored(tmp_pa
     import swarm_forage.experiments.sweeps as rep
     from swarm_forage.experiments.reproduce import reproduce
 
-    calls = []
-
-    def flaky(task):
-        calls.append(task)
-        if len(calls) == 2:
-            raise KeyboardInterrupt
-        return stream_task(task)
-
     args = {"sets": 4, "runs": 2, "steps_per_run": 30, "policies": ["greedy"], "workers": 1}
-    monkeypatch.setattr(rep, "stream_task", flaky)
+    monkeypatch.setattr(rep, "stream_task", ctrl_c_at(2))
     first = reproduce(**args, out=tmp_path / "rep")
     assert not first.complete and (first.sets_planned, first.sets_done) == (4, 1)
     monkeypatch.setattr(rep, "stream_task", stream_task)
