@@ -32,6 +32,7 @@ from swarm_forage.model.fastcall import generator
 from swarm_forage.model.fastcall import rng_handle as rng_handle
 from swarm_forage.model.jit import internal, rule, specialise
 from swarm_forage.model.rules import (
+    N_ACTIONS,
     act,
     activation_order,
     all_home,
@@ -45,8 +46,8 @@ from swarm_forage.model.rules import (
 
 #: Channels of the local view, in order (``local_view``).
 VIEW_CHANNELS = ("walls", "pucks", "robots", "home", "carrying")
-#: The shape of what ``select`` fills: per action (``model.rules.ACTIONS``), the state (x, z, G)
-SIGHT = (4, 3)
+#: The shape of what ``select`` fills: per action, the state (x, z, G) it leads to
+SIGHT = (N_ACTIONS, 3)
 
 
 # --- the turns -------------------------------------------------------------------------------
