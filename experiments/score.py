@@ -281,6 +281,8 @@ def lead_holds(leader: np.ndarray, others: list[np.ndarray], most: bool, alpha: 
 
 
 def log_ratio(ours: float, theirs: float) -> float:
+    """|log(ours / theirs)|, how far apart two positive values are; where one is not above 0
+    (a reference table may hold any number), 0 if the two are equal, else infinite."""
     if ours > 0 and theirs > 0:
         return abs(math.log(ours / theirs))
     return 0.0 if ours == theirs else math.inf

@@ -21,8 +21,8 @@ from swarm_forage.model.kernel import simulate_set
 from swarm_forage.model.model import ForagingModel
 from swarm_forage.model.scenario import ForagingScenario
 from swarm_forage.model.state import EVENT_COLUMNS
-from swarm_forage.visualization.record import Plan, frames, record
-from swarm_forage.visualization.scene import View
+from swarm_forage.visualization.record import Panel, Plan, frames, record
+from swarm_forage.visualization.scene import Scene, View
 
 FORAGE = [sys.executable, "-m", "swarm_forage.cli"]
 TINY = {"policy": "fifo-list", "runs": 3, "steps_per_run": 150}
@@ -450,6 +450,19 @@ def test_a_run_far_into_the_set_is_reached_by_computing_the_runs_before_it() -> 
     again = digest(Plan(many, seed=2, runs=(299,), every=1, cell=4))
     assert far == again
     assert far != digest(Plan(many, seed=2, runs=(298,), every=1, cell=4))
+
+
+@pytest.mark.parametrize("engine", ["kernel", "mesa"])
+def test_the_runs_computed_to_reach_the_recorded_one_are_not_drawn(engine, monkeypatch):
+    """Panel.skip_to: no picture for the runs before the one recorded, not even of their ends
+    (the Mesa model's driver draws a run's end as the run ends, for the run recorded)."""
+    drawn = []
+    picture = Scene.picture
+    monkeypatch.setattr(Scene, "picture", lambda *a: drawn.append(1) or picture(*a))
+    plan = Plan(TINY, seed=1, runs=(3,), engine=engine, cell=4)
+    panel = Panel(plan.scenarios()[0], plan.seed, plan)
+    panel.skip_to(3, lambda n: None)
+    assert panel.driver.runs_done == 2 and drawn == []
 
 
 def test_the_table_figure_draws_a_policy_of_one_set_and_keeps_every_panel_on_the_page(

@@ -221,6 +221,25 @@ def test_a_scene_of_a_running_set_shows_its_tabu_list():
     assert image.shape[1] == frame.shape[1] and image.shape[0] > frame.shape[0] + 42
 
 
+def test_the_colour_bar_under_an_arena_wider_than_tall_is_as_wide_as_it():
+    """Scene.framed (the app's frames and the videos'): the colour bar's band runs from the
+    arena's left edge to its right, 4 px in from each, on the second map (14 x 12 cells)."""
+    from swarm_forage.model.model import ForagingModel
+
+    model = ForagingModel(policy="greedy", map="second", runs=1, steps_per_run=50, rng=5)
+    for _ in range(20):
+        model.step()
+    scene = Scene(model.sim, model.engine, cell=10)
+    arena, shown = scene.arena(model.sim, View("max-q-0", 0))
+    height, width = arena.shape[:2]
+    assert width > height  # the map is wider than tall
+    image = scene.framed(arena, shown)
+    assert image.shape[1] == width and np.array_equal(image[:height], arena)
+    band = image[height + 22]  # a row through the bar's colours
+    assert tuple(band[4]) == tuple(shown.colours[0])
+    assert tuple(band[width - 5]) == tuple(shown.colours[-1])
+
+
 def test_a_view_of_a_robot_past_the_swarm_shows_its_last_robot():
     """Scene.arena: a robot overlay asked for a robot the swarm does not have (a view kept
     from a larger swarm) shows, and highlights, the swarm's last robot."""

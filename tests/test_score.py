@@ -24,6 +24,7 @@ from swarm_forage.experiments.score import (
     holm,
     lead_holds,
     load_reference,
+    log_ratio,
     one_sided_p,
     score,
 )
@@ -86,6 +87,26 @@ def test_known_verdicts_taus_and_log_ratios(reference):
     ]
     assert row["log_ratio_median"] == pytest.approx(np.median(expected))
     assert row["log_ratio_worst"] == pytest.approx(max(expected))
+
+
+@pytest.mark.parametrize(
+    ("ours", "theirs", "expected"),
+    [
+        (4.0, 2.0, math.log(2)),
+        (2.0, 4.0, math.log(2)),
+        (0.0, 0.0, 0.0),  # both none: no distance
+        (-1.0, -1.0, 0.0),
+        (3.0, 0.0, math.inf),  # no ratio to a value not above 0, unless the two are equal
+        (0.0, 3.0, math.inf),
+        (3.0, -3.0, math.inf),  # a reference table may hold a negative number
+        (-3.0, 3.0, math.inf),
+        (-2.0, -4.0, math.inf),
+    ],
+)
+def test_the_log_ratio_is_the_distance_of_two_positive_values_else_0_or_infinite(
+    ours, theirs, expected
+):
+    assert log_ratio(ours, theirs) == pytest.approx(expected)
 
 
 def test_worlds_are_the_combinations_of_varied_parameters(reference):

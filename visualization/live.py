@@ -145,15 +145,12 @@ class Painter:
             learning = self._learning_chart(model)
             events = [str(e) for e in model.events]
             running, set_step = model.running, model.set_step
-        parts = [arena]
-        if shown is not None:
-            parts.append(picture.colour_bar(scene.renderer, shown, arena.shape[1]))
         run = charts.run_chart(steps, within, reading.run)
         s = model.scenario
         state = "running" if running else "set done"
         title = f"{s.policy} on map {s.map or s.world}, seed {s.rng}: {state}"
         return Frame(
-            arena=picture.encode(picture.stack(parts), FORMAT),
+            arena=picture.encode(scene.framed(arena, shown), FORMAT),
             run_chart=run,
             learning=learning,
             lines=card_lines(title, reading),

@@ -82,9 +82,15 @@ class Scene:
 
     def picture(self, sim, view: View, lines: list[str] | None = None) -> np.ndarray:
         """The arena, its colour bar when an overlay shows, and the run card when ``lines``."""
-        frame, shown = self.arena(sim, view)
-        width = frame.shape[1]
-        parts = [frame]
+        return self.framed(*self.arena(sim, view), lines)
+
+    def framed(
+        self, arena: np.ndarray, shown: Overlay | None, lines: list[str] | None = None
+    ) -> np.ndarray:
+        """``arena`` (drawn with ``shown``) with, under it and as wide, the colour bar of
+        ``shown`` (when an overlay shows) and the run card (when ``lines``)."""
+        width = arena.shape[1]
+        parts = [arena]
         if shown is not None:
             parts.append(picture.colour_bar(self.renderer, shown, width))
         if lines is not None:
