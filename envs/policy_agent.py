@@ -45,7 +45,9 @@ class PolicyAgent:
 
     ``params`` are the learner's: the scenario parameters declared ``learner`` (``alpha``,
     ``gamma``, ``global_t``, ``repulsion_learning``, ``available_actions``) and the policy's
-    own (e.g. ``epsilon``); the others default to the environment's scenario.
+    own (e.g. ``epsilon``); the others default to the environment's scenario. Its tables
+    (``q``, ``table``, ``memory``) start as the policy starts a set, and again at each new set
+    of the environment (a seeded reset); what is put in them before its first play is kept.
     """
 
     def __init__(self, policy: str, env: Any, agent: str, **params: Any) -> None:

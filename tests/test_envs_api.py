@@ -197,7 +197,12 @@ def test_the_local_view_shows_walls_pucks_robots_and_home_around_the_robot(tmp_p
     assert env.render() is None  # no render_mode given
     text = foraging_v0.env(map=str(arena), robots=2, pucks=1, render_mode="ansi")
     text.reset(seed=0)
-    assert text.render().splitlines()[:5] == ["#####", "#P..#", "#01.#", "#H..#", "#####"]
+    assert text.render().splitlines() == [
+        *("#####", "#P..#", "#01.#", "#H..#", "#####"),
+        "carrying a puck: none",  # under the map: who carries a puck
+    ]
+    text.unwrapped.task.sim.swarm.carrying[:] = 1
+    assert text.render().splitlines()[5] == "carrying a puck: robot_0, robot_1"
 
 
 def test_rgb_array_is_the_projects_renderer():
@@ -312,6 +317,28 @@ def test_policy_agents_refuse_what_is_not_theirs():
     if env.agent_selection != "robot_0":
         with pytest.raises(UsageError, match="turn, not robot_0's"):
             agent.play(env)
+
+
+def test_a_policy_agent_keeps_tables_given_before_its_first_set_and_starts_the_next_afresh():
+    """PolicyAgent: its tables (``q``, ``table``, ``memory``) start as its policy starts a set,
+    and again at each new set (a seeded reset); values put in them before its first play are
+    kept (a warm start), not wiped by the first set."""
+    env = foraging_v0.env(steps_per_run=30)
+    agents = {a: PolicyAgent("greedy", env, a) for a in env.possible_agents}
+    for agent in agents.values():
+        agent.q[:] = 5.0
+
+    def play_episode(seed: int) -> None:
+        env.reset(seed=seed)
+        for name in env.agent_iter():
+            agents[name].play(env)
+
+    play_episode(0)
+    for agent in agents.values():
+        assert 0.95 < (agent.q == 5.0).mean() < 1  # kept, but for what it learned
+    play_episode(1)  # a seeded reset: a new set
+    for agent in agents.values():
+        assert not (agent.q == 5.0).any() and (agent.q == 0.0).mean() > 0.95
 
 
 CONSTRUCTORS = [foraging_v0.env, foraging_v0.parallel_env, SingleRobotEnv]

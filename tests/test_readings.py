@@ -284,6 +284,8 @@ def test_weighted_draws_among_the_free_actions_renormalise_their_weights():
         got = rules.sample_among.py_func(5.0, 0.0, 5.0, 0.0, 0b1010, np.random.default_rng(seed))
         assert got == (1, 3)[int(draws(seed, 1)[0] * 2)]
     assert rules.best_value.py_func(w, 0b0101) == 3.0
+    assert rules.best_value.py_func(-w, 0b0110) == -2.0  # all below 0: still the largest
+    assert rules.best_value.py_func(w, 0) == -np.inf  # no action allowed
 
 
 @pytest.mark.parametrize("policy", PAPER_POLICIES)

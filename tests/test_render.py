@@ -128,6 +128,17 @@ def test_an_overlay_colours_free_cells_by_value_and_leaves_walls():
     assert np.abs(half[r.pixel(1, 3)] - mixed).max() <= 1  # mixed over the floor
 
 
+@pytest.mark.parametrize("value", [0.0, -2.5, 7.0])
+def test_an_overlay_of_one_value_everywhere_is_drawn_in_its_scales_lowest_colour(value):
+    """Every free cell the same value (max Q at a set's start, all 0): a scale of no width,
+    drawn in its lowest colour, not a division by zero."""
+    obstacle, home = small_world()
+    r = Renderer(obstacle, home, cell=8)
+    colours, shown = r.overlay_colours(Overlay(np.full((6, 4), value)))
+    assert shown.sum() == (~obstacle).sum()
+    assert (colours[shown] == VIRIDIS[0]).all()
+
+
 def test_values_beyond_a_fixed_scale_take_its_end_colours():
     """An overlay's ``low``/``high`` fix its colour scale: a value above it shows as the top
     colour, one below as the bottom colour, as on the colour bar's ends."""
@@ -297,6 +308,23 @@ def test_text_is_drawn_where_asked_and_clipped():
     inked = np.argwhere(image.min(axis=2) < 128)
     assert inked[:, 1].min() >= 2 and inked[:, 1].max() < end
     lettering.write(image, 50, 15, "clipped at the edge", (0, 0, 0), 12)  # no error
+
+
+@pytest.mark.parametrize("text", ["W", "mW", "0.95", "max Q", "pucks home 10/10"])
+@pytest.mark.parametrize("size", [11, 12])
+def test_a_lines_mask_holds_all_the_ink_of_each_character(text, size):
+    """lettering.mask: each character at its advance, none of its ink cut off, the last
+    character's too."""
+    line = lettering.mask(text, size)
+    start = 0.0
+    for char in text:
+        pixels, advance = lettering._glyph(char, size)
+        x0 = round(start)
+        window = line[:, x0 : x0 + pixels.shape[1]]
+        inside = pixels[:, : window.shape[1]]
+        assert (window * 255 + 0.5 >= inside).all(), (text, char)
+        assert not pixels[:, window.shape[1] :].any(), (text, char)  # no ink past the line
+        start += advance
 
 
 @pytest.fixture

@@ -183,16 +183,25 @@ def test_temperature_and_random_helpers():
     assert rules.best_action(np.array([1.0, 2.0, 3.0, 4.0]), 0, rng) == -1
 
 
-def test_the_event_log_names_each_event_by_its_kind_as_the_counts_have_it():
+def test_the_event_log_names_each_event_by_its_kind_and_run_as_the_counts_have_it():
     """The event log (``events=True``): one pickup a puck picked up, one deposit a puck home,
-    one collision a collision; each kind by its name."""
+    one collision a collision; each kind by its name, each event under the run it happened in."""
     from swarm_forage.model.model import ForagingModel
 
-    model = ForagingModel(policy="random", runs=2, steps_per_run=3000, rng=11, events=True)
+    model = ForagingModel(policy="random", runs=3, steps_per_run=2000, rng=11, events=True)
     runs = model.run_set()
-    kinds = model.events_frame()["kind"].astype(str).value_counts()
+    events = model.events_frame()
+    kinds = events["kind"].astype(str).value_counts()
     assert set(kinds.index) <= {"pickup", "deposit", "collision", "repulsion"}
     assert kinds["deposit"] == runs["pucks_home"].sum() > 0
     # every puck brought home was picked up; at most one a robot is still carried at a run's end
     assert 0 <= kinds["pickup"] - kinds["deposit"] <= len(runs) * model.scenario.robots
     assert kinds["collision"] == runs["collisions"].sum() > 0
+    assert events["run"].is_monotonic_increasing
+    for run in runs.itertuples():
+        mine = events[events["run"] == run.run]["kind"].astype(str).value_counts()
+        assert (mine.get("deposit", 0), mine.get("collision", 0)) == (
+            run.pucks_home,
+            run.collisions,
+        ), run.run
+        assert mine.get("collision", 0) > 0

@@ -524,8 +524,11 @@ def robot(q_row, table_row=None, memory=None, g=0) -> Robot:
 SIGHT = Sight((1, 1, 2, 0), (2, 0, 1, 1), (0, 0, 0, 0), rules.ALL_ACTIONS)
 
 
-def test_boltzmann_samples_from_the_softmax_at_the_policy_temperature():
-    q = np.array([2.0, 8.0, -1.0, 4.0])
+@pytest.mark.parametrize("shift", [0.0, -1e4, 1e4])
+def test_boltzmann_samples_from_the_softmax_at_the_policy_temperature(shift):
+    """The softmax of Q over the temperature, the same for Q-values shifted by any amount: far
+    below 0 (costs) or above, where exp of a Q-value itself would underflow or overflow."""
+    q = np.array([2.0, 8.0, -1.0, 4.0]) + shift
     params = Boltzmann.Params(
         t_max=3.0, decay=0.25, temperature_form=0, temperature_clock=0, move_steps=1
     )

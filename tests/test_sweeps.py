@@ -588,6 +588,11 @@ def test_metrics_in_the_sweep_file_choose_the_exported_metrics(tmp_path):
         ("[vary]\nalpha = { start = 0.3, stop = 0.1, step = 0.1 }\n", "is empty"),
         ("[vary]\nalpha = []\n", "is empty"),
         ("[vary]\nalpha = { start = 0.1, stop = 0.3, step = 0 }\n", "non-zero step"),
+        ("[vary]\nalpha = { start = 0.1, stop = 0.3 }\n", "needs exactly start, stop and step"),
+        (
+            "[vary]\nalpha = { start = 0.1, stop = 0.3, step = 0.1, by = 2 }\n",
+            "needs exactly start, stop and step",
+        ),
         ('[sweep]\nseeds = "five"\n', "must be a count"),
         ('[sweep]\nseeds = [1, "x"]\n', "seeds[1] = 'x' is not an integer"),
         ("[sweep]\nseeds = [1, 1]\n", "lists 1 twice"),
@@ -634,6 +639,30 @@ def test_an_output_folder_that_is_a_file_or_unwritable_is_refused(tmp_path, caps
             _sweep_fails(capsys, [spec, "--out", str(locked)], "cannot write to --out")
         finally:
             locked.chmod(0o700)
+
+
+def test_a_folder_whose_results_cannot_be_written_is_refused_naming_the_file(tmp_path, capsys):
+    """open_store: a failure to write that is not the store's own refusal (here its copy of the
+    sweep file, ``sweep.toml``, is a folder) is one line naming the results file."""
+    spec, out = str(write(tmp_path, TINY)), tmp_path / "out"
+    (out / "sweep.toml").mkdir(parents=True)
+    _sweep_fails(capsys, [spec, "--out", str(out)], f"cannot write results to {out}/sweep.sqlite")
+
+
+def test_a_store_whose_runs_cannot_be_read_is_refused_in_one_line(tmp_path, capsys):
+    """A tasks table that lost a column (a store damaged or written by hand): ``forage export``
+    says the results database cannot be read and why (SQLite's first line), and writes nothing."""
+    spec, out = str(write(tmp_path, TINY)), tmp_path / "out"
+    assert main(["sweep", spec, "--out", str(out), "--workers", "1"]) == 0
+    capsys.readouterr()
+    with contextlib.closing(sqlite3.connect(out / "sweep.sqlite")) as con:
+        con.execute('ALTER TABLE tasks DROP COLUMN "seed_index"')
+        con.commit()
+    csv = tmp_path / "export.csv"
+    assert main(["export", str(out), "-o", str(csv)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "the results database cannot be read (" in err[0], err
+    assert err[0].endswith("(no such column: t.seed_index)") and not csv.exists()
 
 
 def test_a_changed_sweep_file_over_old_results_is_refused_unless_forced(tmp_path, capsys):
@@ -783,7 +812,8 @@ def test_learning_curves_average_consecutive_runs_into_at_most_the_points_asked(
 
 def test_a_range_may_hold_a_single_value_and_an_empty_one_is_refused():
     """``[vary] name = { start, stop, step }``: stop included, so start = stop is one value;
-    a range that reaches no value (a step the wrong way) is refused, naming it."""
+    a range that reaches no value (a step the wrong way), or more than 100,000, is refused,
+    naming it."""
 
     def ranged(name: str, start: float, stop: float, step: float) -> list:
         vary = {name: {"start": start, "stop": stop, "step": step}}
@@ -793,6 +823,10 @@ def test_a_range_may_hold_a_single_value_and_an_empty_one_is_refused():
     assert ranged("n0", 3, 4, 1) == [3, 4]
     with pytest.raises(SpecError, match=r"\[vary\] alpha range .* is empty"):
         ranged("alpha", 0.3, 0.1, 0.1)
+    # and at most 100,000 values, however fine its step
+    assert len(ranged("steps_per_run", 1, 100_000, 1)) == 100_000
+    with pytest.raises(SpecError, match=r"steps_per_run range .* has 100001 values; more than"):
+        ranged("steps_per_run", 1, 100_001, 1)
 
 
 def test_run_tasks_reports_each_finished_item_and_yields_it_with_its_result():
