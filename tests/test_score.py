@@ -27,6 +27,7 @@ from swarm_forage.experiments.score import (
     log_ratio,
     one_sided_p,
     score,
+    world_columns,
 )
 from swarm_forage.model.metrics import METRICS, SET_METRICS, metric_names
 from tests.conftest import budget
@@ -119,6 +120,20 @@ def test_worlds_are_the_combinations_of_varied_parameters(reference):
     assert by_world.loc["move_steps=1", "held_A_most_pucks_home"]
     assert not by_world.loc["move_steps=8", "held_A_most_pucks_home"]
     assert table["world"].iloc[0] == "move_steps=1"  # ranked first: more findings held
+
+
+@pytest.mark.parametrize(
+    ("name", "low", "high"),
+    [("alpha", 0.1, 0.5), ("robots", 3, 5), ("steps_per_run", 100, 300), ("rulebook", "a", "b")],
+)
+def test_any_parameter_varied_between_sets_makes_worlds_whatever_its_name(
+    reference, name, low, high
+):
+    """world_columns: every parameter (and the rulebook) that varies within a policy, those
+    whose names sort after ``policy`` too; the policy itself is never one."""
+    runs = pd.concat([runs_frame(**{name: low}), runs_frame(**{name: high})])
+    assert world_columns(runs) == [name]
+    assert sorted(score(runs, reference)["world"]) == [f"{name}={low}", f"{name}={high}"]
 
 
 def test_holm_adjusts_step_down():
