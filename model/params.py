@@ -162,7 +162,9 @@ class Param:
 
 
 def _num(value: float) -> str:
-    """A bound or value as a person writes it: 1 rather than 1.0, 0.25 rather than 2.5e-01."""
+    """A bound or value as a person writes it: 1 rather than 1.0, 0.25 rather than 2.5e-01.
+    An int in digits, however long; a whole float of up to 16 digits in digits, a larger one
+    as Python writes floats (1e+16)."""
     if isinstance(value, int) and not isinstance(value, bool):
         return str(value)
     value = float(value)

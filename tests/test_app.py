@@ -280,9 +280,14 @@ def test_policy_parameters_and_seed_reach_the_model(app: Rendered) -> None:
     c = app.field(v.TextField, "C (visits until known)")
     c.v_model = "9"
     c.fire_event("keyup.enter", {})
+    for label, value in (("steps per run", "250"), ("runs per set", "4")):  # the set's length
+        field = app.field(v.TextField, label)
+        field.v_model = value
+        field.fire_event("keyup.enter", {})
     app.button("Reset").click()
     s = app.model.value.scenario
     assert (s.policy, s.rng, s.rmax_c) == ("rmax", 7, 9)
+    assert (s.steps_per_run, s.runs) == (250, 4)
     assert isinstance(s.rng, int)
 
 

@@ -304,6 +304,14 @@ def test_register_refuses_inconsistent_declarations(attributes, message):
     assert "bad" not in REGISTRY
 
 
+@pytest.mark.parametrize("thing", [type("Loose", (), {"NAME": "loose"}), "greedy", len])
+def test_register_refuses_what_is_not_a_policy_class(thing):
+    """A class that does not derive from Policy, or no class at all: one sentence saying so."""
+    with pytest.raises(ValueError, match=r"is not a subclass of swarm_forage\.agents\.policies"):
+        register(thing)
+    assert "loose" not in REGISTRY
+
+
 def test_a_wrong_rule_signature_is_refused():
     from swarm_forage.model.jit import rule
 

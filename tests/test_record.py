@@ -21,7 +21,7 @@ from swarm_forage.model.kernel import simulate_set
 from swarm_forage.model.model import ForagingModel
 from swarm_forage.model.scenario import ForagingScenario
 from swarm_forage.model.state import EVENT_COLUMNS
-from swarm_forage.visualization.record import Panel, Plan, frames, record
+from swarm_forage.visualization.record import Panel, Plan, Written, frames, record
 from swarm_forage.visualization.scene import Scene, View
 
 FORAGE = [sys.executable, "-m", "swarm_forage.cli"]
@@ -205,6 +205,14 @@ def test_record_from_the_command_line(tmp_path: Path, capsys) -> None:
     assert frames > 2
     fps = 30  # --fps's default
     assert f"{frames} frames of " in said and f"at {fps} frames/s ({frames / fps:.1f} s)" in said
+
+
+def test_the_encoding_rate_said_is_frames_over_the_seconds_encoding_took() -> None:
+    """Written.encode_rate, the "encoding N frames/s" of forage record's line: frames encoded
+    a second of encoding alone (infinite for a video encoded in no measurable time)."""
+    done = Written(Path("v.mp4"), 90, (64, 64, 3), 30.0, seconds=5.0, encode_seconds=1.5)
+    assert done.encode_rate == pytest.approx(60.0)
+    assert replace(done, encode_seconds=0.0).encode_rate == float("inf")
 
 
 # --- forage run: the trajectory figure and the event log ---------------------------------------

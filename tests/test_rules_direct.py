@@ -686,6 +686,23 @@ def test_fifo_list_keys_and_ring_buffer():
     assert listed_actions(memory, sight) == 0b0111
 
 
+def test_listed_actions_masks_exactly_the_actions_whose_resulting_state_is_listed():
+    """listed_actions: an action is masked if and only if its resulting state is listed,
+    whichever of the four are, beside other states whose keys are smaller or larger."""
+    # the four moves from (5, 5) without a puck: north, south, east, west
+    sight = Sight((5, 5, 6, 4), (6, 4, 5, 5), (0, 0, 0, 0), rules.ALL_ACTIONS)
+    others = [(5, 5, 0), (0, 0, 0), (9, 9, 1), (5, 4, 1), (4, 5, 1), (6, 5, 1)]
+    for listed in range(16):
+        memory = np.zeros(3 + 12, np.int64)
+        memory[0] = 12
+        for a in range(4):
+            if listed & (1 << a):
+                remember(memory, sight.x[a], sight.z[a], sight.g[a])
+        for state in others:
+            remember(memory, *state)
+        assert listed_actions(memory, sight) == listed, bin(listed)
+
+
 def test_greedy_and_random_never_look_at_the_clock_or_table():
     from swarm_forage.agents.policies.greedy import Greedy
     from swarm_forage.agents.policies.random_search import RandomSearch
@@ -847,6 +864,12 @@ def test_parameter_values_print_as_a_person_writes_them():
         "1e+20",
         "-7.5",
     )
+    # a whole float of up to 16 digits in digits, from 17 (1e16) as Python writes a float
+    assert (_num(9999999999999998.0), _num(-9999999999999998.0)) == (
+        "9999999999999998",
+        "-9999999999999998",
+    )
+    assert (_num(1e16), _num(-1e16)) == ("1e+16", "-1e+16")
 
 
 def test_fifo_list_lists_an_action_only_for_its_own_state():

@@ -95,6 +95,8 @@ def test_known_verdicts_taus_and_log_ratios(reference):
     [
         (4.0, 2.0, math.log(2)),
         (2.0, 4.0, math.log(2)),
+        (0.5, 0.25, math.log(2)),  # below 1 too
+        (0.25, 0.5, math.log(2)),
         (0.0, 0.0, 0.0),  # both none: no distance
         (-1.0, -1.0, 0.0),
         (3.0, 0.0, math.inf),  # no ratio to a value not above 0, unless the two are equal
