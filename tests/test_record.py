@@ -320,21 +320,24 @@ def test_every_line_of_the_trajectory_figure_is_at_least_a_pixel_wide(tmp_path, 
     assert not thin, f"lines under a pixel wide at {dpi} dpi: {thin}"
 
 
+@pytest.mark.parametrize("arena", [None, "second"])  # the world's square grid; 14 x 12 cells
 def test_the_trajectory_figure_draws_each_cell_centred_on_its_coordinates(
-    tmp_path, saved_figures
+    tmp_path, saved_figures, arena
 ) -> None:
     """figures.trajectory_figure: every panel spans the arena cell for cell, cell (x, z) over
     x - 0.5 to x + 0.5 and z - 0.5 to z + 0.5, so that the puck rings, drawn at the puck cells'
-    coordinates, sit in the middle of their cells."""
+    coordinates, sit in the middle of their cells; on an arena wider than tall too."""
     from matplotlib.collections import PathCollection
     from matplotlib.contour import ContourSet
 
     from swarm_forage.experiments import figures
 
-    seen = observe_set(ForagingScenario(policy="greedy", runs=1, steps_per_run=200), 5)
+    scenario = ForagingScenario(policy="greedy", map=arena, runs=1, steps_per_run=200)
+    seen = observe_set(scenario, 5)
     figures.trajectory_figure(seen, "greedy", tmp_path / "trajectory.png")
     [(fig, _)] = saved_figures
     width, height = seen.obstacle.shape
+    assert (width == height) == (arena is None)
     panels = [ax for ax in fig.axes if ax.images]
     assert len(panels) == 6  # four modes, two max-Q maps
     for ax in panels:

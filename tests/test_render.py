@@ -153,6 +153,17 @@ def test_values_beyond_a_fixed_scale_take_its_end_colours():
     assert tuple(colours[2, 2]) == tuple(VIRIDIS[128])  # 0.5 of the way: the middle colour
 
 
+def test_a_cell_is_drawn_at_4_pixels_or_more():
+    """The smallest cell that holds a robot's sprite is 4 px; below it, one sentence."""
+    obstacle, home = small_world()
+    frame = Renderer(obstacle, home, cell=4).frame(
+        np.zeros((6, 4), bool), np.array([[2, 1]]), np.zeros(1, int), np.zeros(1, int)
+    )
+    assert frame.shape == (4 * 4, 6 * 4, 3)
+    with pytest.raises(ValueError, match=r"cell = 3 pixels is too small .* \(at least 4\)"):
+        Renderer(obstacle, home, cell=3)
+
+
 def test_the_colour_bar_shares_the_frames_scale():
     obstacle, home = small_world()
     r = Renderer(obstacle, home, cell=8)

@@ -595,6 +595,22 @@ def test_probability_matching_gives_p_min_to_any_action_below_the_floor_whicheve
             assert got == drawn(p, seed), (k, seed)
 
 
+@pytest.mark.parametrize("k", range(4))
+def test_probability_matchings_state_min_reading_gives_p_min_to_the_lowest_whichever_it_is(k):
+    """pm_negative = "state-min": w = Q(s, a) - min_b Q(s, b), so the state's lowest action,
+    whichever of the four it is, is drawn with p_min alone."""
+    scenario = ForagingScenario(policy="probability-matching", p_min=0.05, pm_negative="state-min")
+    params = ProbabilityMatching.pack(scenario)
+    q = np.array([-1.0, 2.0, 3.0, 0.5])
+    q[k] = -6.0
+    w = q - q.min()
+    p = 0.05 + (1 - 4 * 0.05) * w / w.sum()
+    assert p[k] == pytest.approx(0.05)
+    for seed in range(60):
+        got = ProbabilityMatching.choose(robot(q), SIGHT, params, 0, np.random.default_rng(seed))
+        assert got == drawn(p, seed), seed
+
+
 def test_adaptive_pursuit_moves_at_beta_not_alpha_toward_its_own_p_min():
     scenario = ForagingScenario(policy="adaptive-pursuit", alpha=0.1, beta=0.3, p_min=0.05)
     params = AdaptivePursuit.pack(scenario)

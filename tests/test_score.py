@@ -335,6 +335,19 @@ def test_a_damaged_metric_cell_is_one_line_naming_file_column_and_row(
     ]
 
 
+def test_the_line_of_a_damaged_cell_is_named_in_a_long_file_too(tmp_path, capsys):
+    """A results file of 300 rows, more than CPython keeps one int object for (256): the
+    damaged cell's line is named as in a short one."""
+
+    def edit(lines):
+        body = lines[1:] * 20  # 15 rows, 20 times
+        return set_cell([lines[0], *body], 290, "collisions", "x")
+
+    code, err = score_lines(capsys, damaged(tmp_path, edit))
+    assert code == 2 and len(err) == 1
+    assert err[0].endswith("line 290 (data row 289), column 'collisions': 'x' is not a number")
+
+
 @pytest.mark.parametrize("blank", ["", "   ", "\t "], ids=["empty", "spaces", "tab"])
 def test_the_line_of_a_damaged_cell_counts_blank_lines_and_the_first_bad_row_is_named(
     tmp_path, capsys, blank

@@ -24,7 +24,7 @@ from swarm_forage.agents.policies import PAPER_POLICIES, get_policy
 from swarm_forage.cli import main
 from swarm_forage.experiments.score import score
 from swarm_forage.experiments.sweeps import export_frame
-from swarm_forage.experiments.sweepspec import parse_spec, task_key
+from swarm_forage.experiments.sweepspec import load_spec, parse_spec, stale, task_key
 from swarm_forage.model.declarations import MAX_SEED, SCENARIO_PARAMS
 from swarm_forage.model.jit import SOURCE_DIGEST
 from swarm_forage.model.params import Param
@@ -198,6 +198,25 @@ def as_if_computed_by(db: Path, rulebook: str) -> None:
                 "UPDATE tasks SET key = ?, rulebook = ? WHERE key = ?", (new, rulebook, old)
             )
             con.execute("UPDATE runs SET task = ? WHERE task = ?", (new, old))
+
+
+def test_stale_finds_every_task_stored_under_other_rules_whatever_is_stored_around_it(tmp_path):
+    """sweepspec.stale: of the planned tasks, those not stored by these rules but stored by
+    others, each with the rulebook that computed it, wherever a stored one sits among them."""
+    planned = load_spec(write(tmp_path, TINY)).plan()
+    assert len(planned) == 4
+
+    def by_other_rules(p):
+        return task_key(p.task.params, p.task.seed, p.task.engine, OTHER_RULES)
+
+    stored = {planned[0].key, planned[2].key, by_other_rules(planned[1])}
+    stored.add(by_other_rules(planned[3]))
+    found = stale(planned, stored, {SOURCE_DIGEST, OTHER_RULES})
+    assert [(p.key, rulebook) for p, rulebook in found] == [
+        (planned[1].key, OTHER_RULES),
+        (planned[3].key, OTHER_RULES),
+    ]
+    assert stale(planned, {p.key for p in planned}, {SOURCE_DIGEST, OTHER_RULES}) == []
 
 
 def test_one_task_stored_by_other_rules_is_said_in_the_singular(tmp_path, capsys):
