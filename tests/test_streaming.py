@@ -28,19 +28,10 @@ from swarm_forage.experiments.tables import run_columns
 from swarm_forage.model import kernel
 from swarm_forage.model.jit import SOURCE_DIGEST
 from swarm_forage.model.scenario import ForagingScenario
-from tests.test_sweeps import live_group_members, stored_tasks
+from tests.test_sweeps import live_group_members, one_line_error, stored_tasks
 
 ROOT = Path(__file__).resolve().parent.parent
 FORAGE = [sys.executable, "-m", "swarm_forage.cli"]
-
-
-def one_line_error(capsys, args: list[str], words: str) -> None:
-    try:
-        code = main(args)
-    except SystemExit as exit_:  # argparse's own checks
-        code = exit_.code
-    err = capsys.readouterr().err.strip().splitlines()
-    assert code == 2 and len(err) == 1 and words in err[0], err
 
 
 # --- streaming: chunks, never the whole set -----------------------------------------------------

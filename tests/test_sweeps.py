@@ -620,10 +620,19 @@ def test_spec_errors_are_value_errors_with_one_line():
         parse_spec({"vary": {"alpha": {"start": "a", "stop": 1, "step": 1}}})
 
 
-def _sweep_fails(capsys, args: list[str], words: str) -> None:
-    assert main(["sweep", *args]) == 2
+def one_line_error(capsys, args: list[str], words: str) -> str:
+    """``forage args`` exits 2 with one line on stderr holding ``words``; returns the line."""
+    try:
+        code = main(args)
+    except SystemExit as exit_:  # argparse's own checks
+        code = exit_.code
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and words in err[0], err
+    assert code == 2 and len(err) == 1 and words in err[0], err
+    return err[0]
+
+
+def _sweep_fails(capsys, args: list[str], words: str) -> None:
+    one_line_error(capsys, ["sweep", *args], words)
 
 
 def test_an_output_folder_that_is_a_file_or_unwritable_is_refused(tmp_path, capsys):
@@ -659,10 +668,10 @@ def test_a_store_whose_runs_cannot_be_read_is_refused_in_one_line(tmp_path, caps
         con.execute('ALTER TABLE tasks DROP COLUMN "seed_index"')
         con.commit()
     csv = tmp_path / "export.csv"
-    assert main(["export", str(out), "-o", str(csv)]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "the results database cannot be read (" in err[0], err
-    assert err[0].endswith("(no such column: t.seed_index)") and not csv.exists()
+    line = one_line_error(
+        capsys, ["export", str(out), "-o", str(csv)], "the results database cannot be read ("
+    )
+    assert line.endswith("(no such column: t.seed_index)") and not csv.exists()
 
 
 def test_a_changed_sweep_file_over_old_results_is_refused_unless_forced(tmp_path, capsys):
