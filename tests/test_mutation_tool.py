@@ -13,6 +13,7 @@ import importlib.util
 import json
 import os
 import shutil
+import sqlite3
 import subprocess
 import sys
 from pathlib import Path
@@ -20,6 +21,7 @@ from pathlib import Path
 import pytest
 
 TOOL = Path(__file__).resolve().parent.parent / "tools" / "mutation.py"
+RECHECK = TOOL.with_name("mutation_recheck.py")
 
 MODULE = """\
 import functools
@@ -91,8 +93,8 @@ def test_spawns():
 """
 
 
-def load_tool(where: Path):
-    spec = importlib.util.spec_from_file_location("mutation_tool", TOOL)
+def load_tool(where: Path, tool: Path = TOOL):
+    spec = importlib.util.spec_from_file_location(tool.stem, tool)
     module = importlib.util.module_from_spec(spec)
     cwd = Path.cwd()
     os.chdir(where)  # the tool's paths are its work folder's
@@ -182,3 +184,80 @@ def test_a_mutant_runs_the_tests_of_its_lines_or_its_whole_group_where_the_recor
     record = {**record, "spawns": []}  # and where no test starts one
     assert picked("return -1", "return 0") == []  # it survives without a test run
     assert picked("return 2 * x", "return 3 * x") == ["test_large"]
+
+
+DIFF = """\
+--- mutation diff ---
+--- a/swarm_forage/model/mini.py
++++ b/swarm_forage/model/mini.py
+@@ -1,2 +1,2 @@
+-LIMIT = 3
++LIMIT = 4
+ X = 1
+"""
+
+
+def session_of(path: Path, results: list[tuple[str, str, str, str]]) -> Path:
+    """A cosmic-ray session of the columns the tools read: (job, module, outcome, output)."""
+    with sqlite3.connect(path) as db:
+        db.execute(
+            "CREATE TABLE mutation_specs (job_id, module_path, operator_name, occurrence, "
+            "start_pos_row)"
+        )
+        db.execute("CREATE TABLE work_results (job_id, test_outcome, diff, output)")
+        for job, module, outcome, output in results:
+            db.execute(
+                "INSERT INTO mutation_specs VALUES (?, ?, 'core/NumberReplacer', 0, 1)",
+                (job, module),
+            )
+            db.execute("INSERT INTO work_results VALUES (?, ?, ?, ?)", (job, outcome, DIFF, output))
+    return path
+
+
+def test_a_survivor_is_rechecked_through_the_packages_links_and_counted_as_the_suite_found_it(
+    tmp_path: Path,
+) -> None:
+    recheck = load_tool(tmp_path, RECHECK)
+    # git apply will not patch through a link: the patch names the file the link leads to
+    (tmp_path / "model").mkdir()
+    (tmp_path / "model" / "mini.py").write_text("LIMIT = 3\nX = 1\n")
+    (tmp_path / "swarm_forage").mkdir()
+    (tmp_path / "swarm_forage" / "model").symlink_to("../model")
+    patch, target = recheck.as_patch(DIFF, tmp_path)
+    assert target == tmp_path / "model" / "mini.py"
+    assert patch.splitlines()[:2] == ["--- a/model/mini.py", "+++ b/model/mini.py"]
+    subprocess.run(["git", "init", "-q"], cwd=tmp_path, check=True)
+    subprocess.run(["git", "apply", "-"], cwd=tmp_path, input=patch, text=True, check=True)
+    assert target.read_text() == "LIMIT = 4\nX = 1\n"
+    assert recheck.first_failure("x\nFAILED tests/test_a.py::test_b - assert 1\n") == (
+        "tests/test_a.py::test_b"
+    )
+    # the survivors to recheck: not the killed, not those of annotations only
+    annotated = load_tool(tmp_path).ANNOTATION  # what mutation.py test prints for them
+    session = session_of(
+        tmp_path / "session-60-1.sqlite",
+        [
+            ("a", "swarm_forage/model/mini.py", "SURVIVED", "tests: 3 tests"),
+            ("b", "swarm_forage/model/mini.py", "SURVIVED", "tests: 2 tests"),
+            ("c", "swarm_forage/model/mini.py", "KILLED", "tests: 1 test"),
+            ("d", "swarm_forage/model/mini.py", "SURVIVED", annotated),
+        ],
+    )
+    assert [s["job"] for s in recheck.survivors(session)] == ["a", "b"]
+    # the report counts a survivor the whole suite killed as killed, and says so
+    (tmp_path / "recheck-session-60-1.json").write_text(
+        json.dumps({"commit": "0" * 40, "jobs": {"a": {"outcome": "killed"}}})
+    )
+    shutil.copy(TOOL, tmp_path / "mutation.py")
+    report = subprocess.run(
+        [sys.executable, "mutation.py", "report"],
+        cwd=tmp_path,
+        env={**os.environ, "MUTATION_SESSION": session.name},
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    row = next(line for line in report.splitlines() if line.startswith("model"))
+    # mutants, killed (c, and a by the suite), survived (b), annotations (d), other, %, suite
+    assert row.split()[1:] == ["4", "2", "1", "1", "0", "67%", "1"]
+    assert report.count("survived: ") == 1

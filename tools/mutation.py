@@ -489,16 +489,19 @@ def report() -> int:
     """Per package: mutants, killed, survived; then every survivor's diff."""
     with sqlite3.connect(SESSION) as db:
         rows = db.execute(
-            "SELECT s.module_path, s.operator_name, s.occurrence, s.start_pos_row, "
+            "SELECT s.job_id, s.module_path, s.operator_name, s.occurrence, s.start_pos_row, "
             "r.test_outcome, r.diff, r.output FROM mutation_specs s "
             "LEFT JOIN work_results r ON r.job_id = s.job_id "
             "ORDER BY s.module_path, s.start_pos_row"
         ).fetchall()
+    rechecked = HERE / f"recheck-{SESSION.stem}.json"  # tools/mutation_recheck.py's verdicts
+    suite = json.loads(rechecked.read_text())["jobs"] if rechecked.exists() else {}
     counts: dict[str, list[int]] = {}
     survivors = []
-    for module, operator, occurrence, row, outcome, diff, output in rows:
-        # mutants, killed, survived, equivalent (annotations only), other
-        c = counts.setdefault(package_of(module), [0, 0, 0, 0, 0])
+    for job, module, operator, occurrence, row, outcome, diff, output in rows:
+        # mutants, killed, survived, equivalent (annotations only), other, of the killed those
+        # killed only by the whole suite (tools/mutation_recheck.py)
+        c = counts.setdefault(package_of(module), [0, 0, 0, 0, 0, 0])
         c[0] += 1
         if output and BROKEN in output:
             c[4] += 1  # the copy, not the mutant, was wrong: counted as neither
@@ -506,6 +509,9 @@ def report() -> int:
             c[3] += 1
         elif outcome == "KILLED":
             c[1] += 1
+        elif outcome == "SURVIVED" and suite.get(job, {}).get("outcome") == "killed":
+            c[1] += 1  # the group missed it, make test's whole suite did not
+            c[5] += 1
         elif outcome == "SURVIVED":
             c[2] += 1
             survivors.append((module, row, operator, occurrence, diff))
@@ -513,16 +519,21 @@ def report() -> int:
             c[4] += 1  # pending, incompetent or no mutation possible
     print(
         f"{'package':<14}{'mutants':>8}{'killed':>8}{'survived':>9}{'annot.':>7}{'other':>7}"
-        f"{'killed %':>10}"
+        f"{'killed %':>10}" + (f"{'suite':>7}" if suite else "")
     )
-    total = [0, 0, 0, 0, 0]
+    total = [0, 0, 0, 0, 0, 0]
     for package in [*sorted(counts), "all"]:
         c = total if package == "all" else counts[package]
         if package != "all":
             total = [a + b for a, b in zip(total, c, strict=True)]
         rate = 100 * c[1] / max(1, c[1] + c[2])
-        print(f"{package:<14}{c[0]:>8}{c[1]:>8}{c[2]:>9}{c[3]:>7}{c[4]:>7}{rate:>9.0f}%")
+        print(
+            f"{package:<14}{c[0]:>8}{c[1]:>8}{c[2]:>9}{c[3]:>7}{c[4]:>7}{rate:>9.0f}%"
+            + (f"{c[5]:>7}" if suite else "")
+        )
     print("killed %: of the killed and survived (annot.: changes only unevaluated annotations)")
+    if suite:
+        print("suite: of the killed, those only the whole of make test's suite killed")
     for module, row, operator, occurrence, diff in survivors:
         print(f"\nsurvived: {module}:{row} {operator} #{occurrence}\n{diff}")
     return 0
