@@ -241,6 +241,28 @@ def test_step_is_offered_while_paused_in_a_set_not_done(app: Rendered) -> None:
     assert app.button("Step").disabled
 
 
+def test_advance_says_the_seconds_its_rounds_took(monkeypatch) -> None:
+    """What the app's timings show as the model's share of a frame: on a clock of our own where
+    a round costs 0.25 s, four rounds took 1 s (and the set's end stops the count early)."""
+    from types import SimpleNamespace
+
+    from swarm_forage.visualization import session
+
+    clock = [5000.0]
+    monkeypatch.setattr(session, "time", SimpleNamespace(perf_counter=lambda: clock[0]))
+    model = AppModel(SMALL)
+    stepped = model.step
+
+    def step() -> None:
+        clock[0] += 0.25
+        stepped()
+
+    monkeypatch.setattr(model, "step", step)
+    assert model.advance(4) == pytest.approx(1.0)
+    model.stop()
+    assert model.advance(4) == 0.0
+
+
 def test_the_run_card_and_the_arena_show_the_same_step(app: Rendered) -> None:
     """A frame is read once: the card's step is the step the arena was drawn at."""
     painter = Painter()

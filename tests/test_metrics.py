@@ -131,6 +131,9 @@ def test_of_several_damaged_cells_the_refusal_names_the_first_by_row_then_column
     same_row = runs.assign(collisions=pd.Series([3, 2, "z", 4], dtype=object))
     with pytest.raises(UsageError, match=r"^the results: row 3, column 'pucks_home'"):
         set_values(same_row, ["pucks_home", "collisions"])
+    twice = runs.assign(collisions=pd.Series([3, "y", "w", 4], dtype=object))  # one column
+    with pytest.raises(UsageError, match=r"^the results: row 2, column 'collisions': 'y' is not"):
+        set_values(twice, ["collisions"])
 
 
 def test_a_long_damaged_cell_is_quoted_in_part_to_keep_the_refusal_one_short_line():

@@ -218,6 +218,42 @@ def test_the_encoding_rate_said_is_frames_over_the_seconds_encoding_took() -> No
 # --- forage run: the trajectory figure and the event log ---------------------------------------
 
 
+def test_the_encoding_time_is_the_writers_alone_and_the_wall_time_all_of_it(
+    tmp_path: Path, monkeypatch
+) -> None:
+    """On a clock of our own: a frame costs 0.25 s to compute and 0.5 s to encode, closing the
+    video 2 s; encode_seconds counts only the writer's time, seconds everything."""
+    from types import SimpleNamespace
+
+    from swarm_forage.visualization import record as recording
+
+    clock = [1000.0]
+    monkeypatch.setattr(recording, "time", SimpleNamespace(perf_counter=lambda: clock[0]))
+
+    def costs(method, seconds):
+        def timed(self, *args):
+            clock[0] += seconds
+            return method(self, *args)
+
+        return timed
+
+    monkeypatch.setattr(recording._Writer, "add", costs(recording._Writer.add, 0.5))
+    monkeypatch.setattr(recording._Writer, "close", costs(recording._Writer.close, 2.0))
+    computed = recording.frames
+
+    def computing(plan, update):
+        for frame in computed(plan, update):
+            clock[0] += 0.25
+            yield frame
+
+    monkeypatch.setattr(recording, "frames", computing)
+    plan = Plan(TINY, seed=1, runs=(1,), every=50, view=View("max-q-0"))
+    done = record(plan, tmp_path / "clip.gif", show_progress=False)
+    assert done.frames > 2
+    assert done.encode_seconds == pytest.approx(0.5 * done.frames + 2.0)
+    assert done.seconds == pytest.approx(0.75 * done.frames + 2.0)
+
+
 def test_run_writes_the_trajectory_and_the_event_log(tmp_path: Path) -> None:
     out = tmp_path / "set"
     args = ["run", "--policy", "greedy", "--runs", "3", "--steps", "500", "--seed", "3"]

@@ -476,6 +476,13 @@ def test_best_action_breaks_ties_by_one_draw_among_the_allowed():
     assert (
         rules.best_action(np.array([-1.0, -2.0, -0.5, -3.0]), 0b1111, np.random.default_rng(0)) == 2
     )  # no draw
+    # every allowed action is a candidate whatever its value, -inf too (a mask of one's own)
+    low = np.array([-np.inf, 7.0, -np.inf, 9.0])
+    assert rules.best_action(low, 0b0001, np.random.default_rng(0)) == 0
+    for seed in range(20):
+        u = draws(seed, 1)[0]
+        assert rules.best_action(low, 0b0101, np.random.default_rng(seed)) == [0, 2][int(u * 2)]
+    assert rules.best_action(values, 0b0000, np.random.default_rng(0)) == -1  # none allowed
 
 
 def test_random_member_draws_among_the_allowed_actions():

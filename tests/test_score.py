@@ -124,6 +124,17 @@ def test_worlds_are_the_combinations_of_varied_parameters(reference):
     assert table["world"].iloc[0] == "move_steps=1"  # ranked first: more findings held
 
 
+def test_worlds_that_hold_the_same_findings_as_well_rank_the_nearer_to_the_paper_first(reference):
+    """Ties on findings held and mean tau go to the smaller median |log(ours / paper)|."""
+    near = runs_frame(move_steps=8)
+    far = runs_frame(move_steps=1)  # twice ours everywhere: the same ranks, the same t values
+    far[["pucks_home", "collisions"]] *= 2
+    table = score(pd.concat([far, near]), reference)
+    assert table["findings_held"].nunique() == 1 and table["tau_mean"].nunique() == 1
+    assert table["world"].tolist() == ["move_steps=8", "move_steps=1"]
+    assert table["log_ratio_median"].is_monotonic_increasing
+
+
 @pytest.mark.parametrize(
     ("name", "low", "high"),
     [("alpha", 0.1, 0.5), ("robots", 3, 5), ("steps_per_run", 100, 300), ("rulebook", "a", "b")],
