@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import re
 import subprocess
 import sys
 from dataclasses import replace
@@ -205,6 +206,19 @@ def test_record_from_the_command_line(tmp_path: Path, capsys) -> None:
     assert frames > 2
     fps = 30  # --fps's default
     assert f"{frames} frames of " in said and f"at {fps} frames/s ({frames / fps:.1f} s)" in said
+
+
+def test_records_default_is_a_frame_every_5_time_steps_as_its_usage_line_says(
+    tmp_path: Path, capsys
+) -> None:
+    """The README's usage line: `forage record ... [--every 5]`."""
+
+    def frames_said(*every: str) -> int:
+        args = ["record", "--policy", "greedy", "--seed", "3", "--runs", "1", "--steps", "40"]
+        assert main([*args, *every, "-o", str(tmp_path / "clip.gif")]) == 0
+        return int(re.search(r"(\d+) frames of ", capsys.readouterr().out).group(1))
+
+    assert frames_said() == frames_said("--every", "5") != frames_said("--every", "4")
 
 
 def test_the_encoding_rate_said_is_frames_over_the_seconds_encoding_took() -> None:

@@ -31,6 +31,7 @@ from swarm_forage.experiments.score import (
 )
 from swarm_forage.model.metrics import METRICS, SET_METRICS, metric_names
 from tests.conftest import budget
+from tests.test_sweeps import one_line_error
 
 # Reference: A collects most pucks, C fewest; A collides most, C least.
 REFERENCE = "policy,pucks_home,collisions\nA,10,8\nB,5,4\nC,2.5,2\nR,,\n"
@@ -219,6 +220,14 @@ def test_malformed_results_get_one_line_and_exit_code_2(tmp_path, capsys):
     runs.to_csv(bad, index=False)
     assert main(["score", str(bad)]) == 2
     assert "have a row without a policy, at line 5 (data row 4)" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("settle", ["x", "1", "1,2,3", "1,two"])
+def test_a_settle_that_is_not_two_numbers_is_refused_in_one_line(tmp_path, capsys, settle):
+    runs_frame().to_csv(tmp_path / "runs.csv", index=False)
+    args = ["score", str(tmp_path), "--settle", settle]
+    one_line_error(capsys, args, f"--settle {settle!r} must be two numbers LOW,HIGH")
+    assert not (tmp_path / "scores.csv").exists()
 
 
 def test_score_writes_scores_csv_and_prints_the_best(tmp_path, capsys):
