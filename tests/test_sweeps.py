@@ -595,6 +595,8 @@ def test_metrics_in_the_sweep_file_choose_the_exported_metrics(tmp_path):
         ),
         ('[sweep]\nseeds = "five"\n', "must be a count"),
         ('[sweep]\nseeds = [1, "x"]\n', "seeds[1] = 'x' is not an integer"),
+        ("[sweep]\nseeds = [1, -1]\n", "seeds[1] = -1 is not an integer in [0, 2**63)"),
+        (f"[sweep]\nseeds = [{2**63}]\n", f"seeds[0] = {2**63} is not an integer in [0, 2**63)"),
         ("[sweep]\nseeds = [1, 1]\n", "lists 1 twice"),
         ('[vary]\nepsilon = [0.1, "lots"]\n', "epsilon = 'lots' is not a number"),
         (
@@ -613,6 +615,10 @@ def test_a_bad_sweep_file_is_one_clear_line_and_exit_2(tmp_path, capsys, text, w
     assert len(err) == 1 and err[0].startswith("forage sweep: error: ")
     assert words in err[0]
     assert not out.exists()  # nothing written for a file that cannot run
+
+
+def test_a_sweeps_listed_seeds_may_be_any_of_0_to_2_to_the_63_less_1():
+    assert parse_spec({"sweep": {"seeds": [0, 2**63 - 1]}}).seeds == (0, 2**63 - 1)
 
 
 def test_spec_errors_are_value_errors_with_one_line():
