@@ -5,11 +5,12 @@
 A sample's mutant runs only the tests `tools/mutation.toml` maps to its module (for speed), so
 a survivor may still be killed by a test `make test` runs outside that group. This applies each
 survivor (those named, or every survivor that changes more than annotations) in turn to a git
-worktree of COMMIT, the tree the sample ran on, and runs the suite there as `make test` does
-(`-n auto --dist loadgroup --warm-kernels`, compiled), stopping at the first failure. The
-pristine suite runs first and must pass, or nothing is rechecked: a failure of the tree itself
-would count as a kill. The verdicts go to DIR/recheck-<session>.json, which a rerun resumes and
-`mutation.py report` reads (killed by `make test`, and the first test that failed).
+worktree of COMMIT, the tree the sample ran on, installed there by `make venv`, and runs the
+suite there as `make test` does (`-n auto --dist loadgroup --warm-kernels`, compiled), stopping
+at the first failure. The pristine suite runs first and must pass, or nothing is rechecked: a
+failure of the tree itself would count as a kill. The verdicts go to
+DIR/recheck-<session>.json, which a rerun resumes and `mutation.py report` reads (killed by
+`make test`, and the first test that failed).
 
 Local only, like `make mutation`: a survivor costs a whole suite run (about 5 minutes here).
 The worktree stays in DIR for the next recheck; `git worktree remove` it when done.
@@ -26,6 +27,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import NoReturn
 
 ROOT = Path(__file__).resolve().parent.parent
 ANNOTATION = "equivalent: the mutant changes only annotations"
@@ -60,26 +62,42 @@ def as_patch(diff: str, tree: Path) -> tuple[str, Path]:
     return (text if text.endswith("\n") else text + "\n"), tree / real
 
 
+def refuse(problem: str) -> NoReturn:
+    """One line naming the problem, exit code 2 (as the project's own commands)."""
+    print(f"error: {problem}", file=sys.stderr)
+    sys.exit(2)
+
+
 def first_failure(output: str) -> str | None:
     found = re.search(r"^FAILED (\S+)", output, re.M)
     return found.group(1) if found else None
 
 
 def run_suite(tree: Path) -> tuple[int, str]:
-    """`make test`'s pytest run in ``tree``, its package first on the path: exit code, output."""
-    env = {k: v for k, v in os.environ.items() if not k.startswith(("NUMBA_", "MUTATION_"))}
-    env["PYTHONPATH"] = str(tree)
-    done = subprocess.run(
-        [sys.executable, *SUITE], cwd=tree, env=env, capture_output=True, text=True
-    )
+    """`make test`'s pytest run in ``tree``, with the tree's own venv: exit code, output. (Not
+    this venv with the tree on PYTHONPATH: the tests' fresh installs would inherit it.)"""
+    drop = ("NUMBA_", "MUTATION_", "PYTHONPATH", "VIRTUAL_ENV")
+    env = {k: v for k, v in os.environ.items() if not k.startswith(drop)}
+    python = tree / ".venv" / "bin" / "python"
+    done = subprocess.run([python, *SUITE], cwd=tree, env=env, capture_output=True, text=True)
     return done.returncode, done.stdout + done.stderr
 
 
 def recheck(commit: str, session: Path, jobs: list[str]) -> int:
+    found = subprocess.run(
+        ["git", "-C", ROOT, "rev-parse", "--verify", "--quiet", f"{commit}^{{commit}}"],
+        capture_output=True,
+        text=True,
+    )
+    if found.returncode:
+        refuse(f"{commit!r} is not a commit of {ROOT}")
+    if not session.is_file():
+        refuse(f"no mutation session {session}")
+    commit = found.stdout.strip()
     out = session.with_name(f"recheck-{session.stem}.json")
     state = json.loads(out.read_text()) if out.exists() else {"commit": commit, "jobs": {}}
     if state["commit"] != commit:
-        sys.exit(f"error: {out.name} rechecked {state['commit']}, not {commit}")
+        refuse(f"{out.name} rechecked {state['commit']}, not {commit}")
     todo = [s for s in survivors(session) if not jobs or s["job"] in jobs]
     todo = [s for s in todo if s["job"] not in state["jobs"]]
     if not todo:
@@ -88,23 +106,21 @@ def recheck(commit: str, session: Path, jobs: list[str]) -> int:
     tree = session.parent / f"recheck-{commit[:12]}"
     if not tree.exists():
         subprocess.run(["git", "-C", ROOT, "worktree", "add", "--detach", tree, commit], check=True)
+    if not (tree / ".venv" / ".installed").exists():  # make test's install, in the tree
+        subprocess.run(["make", "-C", tree, "venv"], check=True)
     if not state.get("pristine"):
         print(f"the pristine suite at {commit[:12]} ...", flush=True)
         code, output = run_suite(tree)
         if code != 0:
             print(output[-3000:])
-            sys.exit(
-                f"error: the pristine suite at {commit} fails (exit {code}): nothing rechecked"
-            )
+            refuse(f"the pristine suite at {commit} fails (exit {code}): nothing rechecked")
         state["pristine"] = "passed"
         out.write_text(json.dumps(state, indent=1))
     for k, mutant in enumerate(todo, 1):
         patch, target = as_patch(mutant["diff"], tree)
         pristine = session.parent / "pristine" / mutant["module"]
         if pristine.exists() and pristine.read_bytes() != target.read_bytes():
-            sys.exit(
-                f"error: {mutant['module']} at {commit[:12]} is not the one the sample mutated"
-            )
+            refuse(f"{mutant['module']} at {commit[:12]} is not the one the sample mutated")
         kept = target.with_name(target.name + ".recheck")
         shutil.copy2(target, kept)  # copy2 keeps the time stamp: numba's cache stays valid
         start = time.monotonic()
