@@ -188,6 +188,19 @@ def test_play_waits_out_each_frames_time_before_the_next(app: Rendered, monkeypa
     assert app.model.value.set_step == 1
 
 
+def test_the_wait_after_a_frame_is_what_its_work_left_of_the_frames_time(monkeypatch) -> None:
+    from types import SimpleNamespace
+
+    from swarm_forage.visualization import app as served
+
+    now = [100.0]
+    monkeypatch.setattr(served, "time", SimpleNamespace(perf_counter=lambda: now[0]))
+    now[0] = 100.0 + served.FRAME_S / 4  # the frame's model, drawing and sending took a quarter
+    assert served.rest_of_frame(100.0) == pytest.approx(0.75 * served.FRAME_S)
+    now[0] = 100.0 + 2 * served.FRAME_S  # a frame slower than the cap: no wait
+    assert served.rest_of_frame(100.0) == pytest.approx(-served.FRAME_S)
+
+
 def test_play_waits_while_the_page_is_away_and_goes_on_when_it_is_back(
     app: Rendered, monkeypatch
 ) -> None:
@@ -380,6 +393,7 @@ def test_overlays_change_the_arena_and_follow_the_policy(app: Rendered) -> None:
     assert app.frame.arena != plain and "robot 0" in app.frame.overlay_note
     app.field(v.Select, "robot").v_model = 2
     assert app.view.value == View("max-q-0", 2) and "robot 2" in app.frame.overlay_note
+    assert app.field(v.Select, "robot").v_model == 2  # the last of three robots, still shown
     app.view.set(View("max-q-0", 1))  # the view chosen elsewhere: the select follows it
     assert app.field(v.Select, "robot").v_model == 1 and "robot 1" in app.frame.overlay_note
     assert OVERLAYS["tabu"] in app.field(v.Select, "overlay").items

@@ -386,8 +386,9 @@ def test_every_environment_renders_each_mode_alike(make, capsys):
 @pytest.mark.parametrize("make", CONSTRUCTORS, ids=["aec", "parallel", "single"])
 def test_only_human_mode_prints_and_it_prints_the_map_at_reset(make, capsys):
     """render_mode="human" shows the text map as reset starts an episode (Gymnasium's rule:
-    human rendering happens in reset and step, unasked); the other modes print nothing."""
-    for mode in (None, "rgb_array", "ansi", "human"):
+    human rendering happens in reset and step, unasked); the other modes print nothing. A mode
+    read at run time (a config file's, not the interned literal) is the same mode."""
+    for mode in (None, "rgb_array", "ansi", "human", "".join(["hu", "man"])):
         env = make(render_mode=mode, max_cycles=50)
         capsys.readouterr()
         env.reset(seed=3)
@@ -400,10 +401,11 @@ def test_only_human_mode_prints_and_it_prints_the_map_at_reset(make, capsys):
             assert printed == "", mode
 
 
-def test_human_mode_prints_the_map_once_a_round_after_its_last_robot(capsys):
+@pytest.mark.parametrize("human", ["human", "".join(["hu", "man"])], ids=["literal", "read"])
+def test_human_mode_prints_the_map_once_a_round_after_its_last_robot(capsys, human):
     """Stepping in human mode shows the arena as each round closes: the AEC env after the
     round's last robot (not after each robot), the parallel env after each of its rounds."""
-    env = foraging_v0.env(render_mode="human", robots=3, max_cycles=50)
+    env = foraging_v0.env(render_mode=human, robots=3, max_cycles=50)
     env.reset(seed=3)
     for _ in range(2):  # two rounds
         for k in range(3):
@@ -411,7 +413,7 @@ def test_human_mode_prints_the_map_once_a_round_after_its_last_robot(capsys):
             env.step(0)
             printed = capsys.readouterr().out
             assert printed == (f"{env.task.text()}\n" if k == 2 else ""), k
-    parallel = foraging_v0.parallel_env(render_mode="human", robots=3, max_cycles=50)
+    parallel = foraging_v0.parallel_env(render_mode=human, robots=3, max_cycles=50)
     parallel.reset(seed=3)
     capsys.readouterr()
     parallel.step(dict.fromkeys(parallel.agents, 0))

@@ -11,6 +11,7 @@ import signal
 import sqlite3
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -59,6 +60,26 @@ def test_a_csv_written_chunk_by_chunk_has_the_bytes_of_the_whole_table(tmp_path,
     save_frames(tmp_path / "whole", {"runs.csv": run_task(task)})
     assert (tmp_path / "runs.csv").read_bytes() == (tmp_path / "whole" / "runs.csv").read_bytes()
     assert not list(tmp_path.glob(".runs.csv.*"))  # no temporary file left behind
+
+
+def test_tables_that_cannot_be_written_where_asked_are_kept_in_a_folder_the_refusal_names(
+    tmp_path, monkeypatch
+):
+    """save_frames: a folder that cannot take the CSVs (here a file where it should be) loses
+    none of them: each is written to a fresh folder, and the one-line refusal says where."""
+    frames = {"table1.csv": pd.DataFrame({"policy": ["a", "b"], "pucks": [1.5, 2.0]})}
+    frames["other.csv"] = pd.DataFrame({"x": [1]})
+    blocked = tmp_path / "results"
+    blocked.write_text("a file, not a folder")
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # the fresh folder goes here
+    with pytest.raises(UsageError) as refused:
+        save_frames(blocked, frames)
+    said = str(refused.value)
+    assert said.startswith(f"cannot write results to {blocked} (") and "\n" not in said
+    rescue = Path(said.rsplit("they are safe in ", 1)[1])
+    assert rescue.parent == tmp_path and rescue.name.startswith("forage-rescue-")
+    for name, frame in frames.items():
+        pd.testing.assert_frame_equal(pd.read_csv(rescue / name), frame)
 
 
 def test_forage_run_prints_the_ends_of_a_long_set_and_writes_every_run(tmp_path, capsys):

@@ -40,6 +40,13 @@ if "solara.server.starlette" in sys.modules:  # served: the server's log tells o
         _log.setLevel(logging.INFO)
 
 
+def rest_of_frame(started: float) -> float:
+    """What is left of a frame's time (``FRAME_S``) begun at ``started`` (``perf_counter``
+    seconds), once the frame is shown: play waits it out, so that it shows at most 1 / FRAME_S
+    frames a second, and none at all if the frame took longer."""
+    return FRAME_S - (time.perf_counter() - started)
+
+
 def _connected() -> bool:
     """Whether this tab's browser page is connected (True outside a server, e.g. in tests)."""
     try:
@@ -113,7 +120,7 @@ def ForageApp(
             model_s = current.advance(steps)
             render_s, transport_s = painter.show(current, view.value, timings.summary())
             timings.add(model_s, render_s, transport_s, steps)
-            rest = FRAME_S - (time.perf_counter() - start)
+            rest = rest_of_frame(start)
             if rest > 0:
                 cancel.wait(rest)
 
