@@ -276,6 +276,40 @@ def test_advance_says_the_seconds_its_rounds_took(monkeypatch) -> None:
     assert model.advance(4) == 0.0
 
 
+def test_a_frames_transport_time_is_the_time_its_widget_took(monkeypatch) -> None:
+    """Painter.show's (render, transport) seconds, on a clock of our own where drawing takes
+    no time and each of the widget's seven values costs 0.125 s to set."""
+    import contextlib
+    from types import SimpleNamespace
+
+    from swarm_forage.visualization import live
+
+    clock = [1000.0]
+    monkeypatch.setattr(live, "time", SimpleNamespace(perf_counter=lambda: clock[0]))
+
+    class Widget:
+        def hold_sync(self):
+            return contextlib.nullcontext()
+
+        def __setattr__(self, name, value):
+            clock[0] += 0.125
+            object.__setattr__(self, name, value)
+
+    painter = Painter()
+    painter.widget = Widget()
+    render_s, transport_s = painter.show(AppModel(SMALL), View(), speed="1 frame/s")
+    assert render_s == 0.0 and transport_s == pytest.approx(7 * 0.125)
+
+
+def test_the_run_card_numbers_each_run_of_the_set_from_1_as_it_plays() -> None:
+    painter = Painter()
+    model = AppModel(SMALL)
+    for run in (1, 2, 3):
+        while not (model.run == run and model.run_step > 0):  # a step into the run
+            model.advance(1)
+        assert painter.take(model, View()).lines[1] == f"Run {run}/3 · step {model.run_step}"
+
+
 def test_the_run_card_and_the_arena_show_the_same_step(app: Rendered) -> None:
     """A frame is read once: the card's step is the step the arena was drawn at."""
     painter = Painter()

@@ -268,6 +268,39 @@ def test_the_encoding_time_is_the_writers_alone_and_the_wall_time_all_of_it(
     assert done.seconds == pytest.approx(0.75 * done.frames + 2.0)
 
 
+def test_an_interrupted_mp4_recording_closes_its_encoder_and_leaves_no_file(
+    tmp_path: Path, monkeypatch
+) -> None:
+    """Ctrl-C part-way: the video's encoder (an ffmpeg process) is closed, not left running,
+    and neither the video nor its temporary file is left behind."""
+    import imageio.v2 as imageio_v2
+
+    from swarm_forage.visualization import record as recording
+
+    opened = []
+    open_writer = imageio_v2.get_writer
+
+    def get_writer(*args, **kwargs):
+        opened.append(open_writer(*args, **kwargs))
+        return opened[-1]
+
+    monkeypatch.setattr(imageio_v2, "get_writer", get_writer)
+    computed = recording.frames
+
+    def interrupted(plan, update):
+        for k, frame in enumerate(computed(plan, update)):
+            if k == 3:
+                raise KeyboardInterrupt
+            yield frame
+
+    monkeypatch.setattr(recording, "frames", interrupted)
+    plan = Plan(TINY, seed=1, runs=(1,), every=10, view=View())
+    with pytest.raises(KeyboardInterrupt):
+        record(plan, tmp_path / "clip.mp4", show_progress=False)
+    assert len(opened) == 1 and opened[0].closed
+    assert not list(tmp_path.iterdir())
+
+
 def test_run_writes_the_trajectory_and_the_event_log(tmp_path: Path) -> None:
     out = tmp_path / "set"
     args = ["run", "--policy", "greedy", "--runs", "3", "--steps", "500", "--seed", "3"]

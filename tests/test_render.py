@@ -139,6 +139,19 @@ def test_an_overlay_of_one_value_everywhere_is_drawn_in_its_scales_lowest_colour
     assert (colours[shown] == VIRIDIS[0]).all()
 
 
+@pytest.mark.parametrize("value", [0.0, 3.0])
+def test_a_discrete_overlay_of_one_count_everywhere_has_one_swatch_in_its_lowest_colour(value):
+    """Every free cell the same count (each visited as often, or none yet): the colour bar
+    shows that one count, in the scale's lowest colour, not a division by zero."""
+    obstacle, home = small_world()
+    r = Renderer(obstacle, home, cell=8)
+    counts = Overlay(np.full((6, 4), value), colours=REDS, discrete=True, label="n")
+    bar = picture.colour_bar(r, counts, width=200)
+    coloured = (bar[22] != picture.PAPER).any(axis=1)
+    assert coloured[4:194].all() and not coloured[194:].any()  # one swatch, the bar's width
+    assert tuple(bar[22, 100]) == tuple(REDS[0])
+
+
 def test_values_beyond_a_fixed_scale_take_its_end_colours():
     """An overlay's ``low``/``high`` fix its colour scale: a value above it shows as the top
     colour, one below as the bottom colour, as on the colour bar's ends."""

@@ -905,6 +905,20 @@ def test_fifo_list_lists_an_action_only_for_its_own_state():
     assert listed_actions(memory, sight) == 0b0001
 
 
+def test_repulsion_moves_away_only_into_a_cell_it_can_enter():
+    """Against the arena's south edge, with a robot just north: south, the farthest target,
+    is outside; east and west tie as the farthest free ones, and the draw picks one."""
+    b = Bench(robots=2)
+    b.place(0, 5, 0)
+    b.place(1, 5, 2)
+    grid = rules.cells(b.sim.site, b.sim.floor)
+    for seed in range(20):
+        u = draws(seed, 1)[0]
+        rng = np.random.default_rng(seed)
+        got = rules.repulsion_action(grid, b.pos, 0, b.sim.physics.repulsion_r2, rng)
+        assert got == [EAST, WEST][int(u * 2)]
+
+
 def test_repulsion_reaches_a_distant_robot_within_a_long_reach():
     # squared distances of 100 and more: the "no robot yet" starting value must exceed them
     b = Bench(robots=2, repulsion_mm=1e12)

@@ -212,6 +212,14 @@ def test_the_memory_available_is_counted_in_bytes_from_meminfo_or_the_free_pages
             raise PermissionError(path)
         return real_open(path, *args, **kwargs)
 
+    def meminfo(path, *args, **kwargs):  # MemAvailable's line, not the first (MemTotal)
+        if str(path) == "/proc/meminfo":
+            text = "MemTotal:  1000 kB\nMemFree:  100 kB\nMemAvailable:  250 kB\nBuffers: 5 kB\n"
+            return io.StringIO(text)
+        return real_open(path, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "open", meminfo)
+    assert rep._available_memory() == 250 * 1024
     monkeypatch.setattr(builtins, "open", no_meminfo)
     assert abs(rep._available_memory() - free) <= total // 10  # the free pages, moments apart
 
