@@ -178,6 +178,14 @@ def test_bad_input_gets_one_line_and_exit_code_2(args, message, tmp_path, capsys
     assert not (tmp_path / "x" / "runs.csv").exists()
 
 
+@pytest.mark.parametrize("command", ["run", "record", "reproduce", "sweep"])
+def test_the_engine_flags_help_says_which_is_which_and_which_is_the_default(command, capsys):
+    with pytest.raises(SystemExit):
+        main([command, "--help"])
+    said = " ".join(capsys.readouterr().out.split())  # argparse wraps its lines
+    assert "kernel: the compiled kernel (default), or mesa: the Mesa model" in said
+
+
 def test_unwritable_out_is_refused_before_any_work(tmp_path, capsys):
     blocker = tmp_path / "file"
     blocker.write_text("not a folder")

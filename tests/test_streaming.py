@@ -82,7 +82,12 @@ def test_tables_that_cannot_be_written_where_asked_are_kept_in_a_folder_the_refu
         pd.testing.assert_frame_equal(pd.read_csv(rescue / name), frame)
 
 
-def test_forage_run_prints_the_ends_of_a_long_set_and_writes_every_run(tmp_path, capsys):
+@pytest.mark.parametrize("chunk", [None, 3], ids=["one-chunk", "chunks-of-3"])
+def test_forage_run_prints_the_ends_of_a_long_set_and_writes_every_run(
+    tmp_path, capsys, monkeypatch, chunk
+):
+    if chunk:  # the first ten runs then come in four chunks
+        monkeypatch.setattr(kernel, "CHUNK_RUNS", chunk)
     out = tmp_path / "run"
     assert main(["run", "--runs", "30", "--steps", "50", "--out", str(out)]) == 0
     printed = capsys.readouterr().out.splitlines()
