@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import functools
 import inspect
+import subprocess
+import sys
 import warnings
 
 import gymnasium
@@ -381,6 +383,19 @@ def test_every_environment_renders_each_mode_alike(make, capsys):
     assert np.array_equal(shown["rgb_array"], frame)
     assert shown["ansi"] == task.text() and shown["human"] is None
     assert capsys.readouterr().out.endswith(f"{task.text()}\n")  # the last text printed
+
+
+@pytest.mark.parametrize("missing", ["pettingzoo", "gymnasium"])
+def test_without_the_rl_extras_the_envs_say_what_to_install(missing):
+    """An install without `[rl]`: importing the environments names the missing package and
+    the install command, in one line, rather than failing deep inside."""
+    probe = f"import sys; sys.modules[{missing!r}] = None; import swarm_forage.envs"
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True)
+    last = done.stderr.strip().splitlines()[-1]
+    assert done.returncode == 1
+    assert last == (
+        f"ModuleNotFoundError: swarm_forage.envs needs {missing}: pip install 'swarm-forage[rl]'"
+    )
 
 
 @pytest.mark.parametrize("make", CONSTRUCTORS, ids=["aec", "parallel", "single"])

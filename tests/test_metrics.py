@@ -131,6 +131,9 @@ def test_of_several_damaged_cells_the_refusal_names_the_first_by_row_then_column
     same_row = runs.assign(collisions=pd.Series([3, 2, "z", 4], dtype=object))
     with pytest.raises(UsageError, match=r"^the results: row 3, column 'pucks_home'"):
         set_values(same_row, ["pucks_home", "collisions"])
+    earlier = runs.assign(collisions=pd.Series([3, "y", 1, "w"], dtype=object))  # rows 2, 4
+    with pytest.raises(UsageError, match=r"^the results: row 2, column 'collisions': 'y' is not"):
+        set_values(earlier, ["pucks_home", "collisions"])  # before pucks_home's row 3
     twice = runs.assign(collisions=pd.Series([3, "y", "w", 4], dtype=object))  # one column
     with pytest.raises(UsageError, match=r"^the results: row 2, column 'collisions': 'y' is not"):
         set_values(twice, ["collisions"])

@@ -102,6 +102,10 @@ def test_record_writes_a_gif_side_by_side(tmp_path: Path) -> None:
     assert done.fps == default
     shown = iio.immeta(tmp_path / "runs.gif", index=0)["duration"]  # GIF keeps 10 ms steps
     assert abs(shown - 1000 / default) <= 5
+    from PIL import Image
+
+    with Image.open(tmp_path / "runs.gif") as gif:
+        assert gif.info["loop"] == 0  # 0: it plays over and over
 
 
 @pytest.mark.parametrize(

@@ -18,6 +18,7 @@ from hypothesis import strategies as st
 from scipy import stats
 
 from swarm_forage.cli import main
+from swarm_forage.errors import UsageError
 from swarm_forage.experiments.score import (
     beat_random,
     beat_random_line,
@@ -228,6 +229,18 @@ def test_a_settle_that_is_not_two_numbers_is_refused_in_one_line(tmp_path, capsy
     args = ["score", str(tmp_path), "--settle", settle]
     one_line_error(capsys, args, f"--settle {settle!r} must be two numbers LOW,HIGH")
     assert not (tmp_path / "scores.csv").exists()
+
+
+def test_two_policies_are_enough_to_score_and_one_is_refused(tmp_path):
+    two = tmp_path / "two.csv"
+    two.write_text("policy,pucks_home,collisions\nA,10,8\nC,2.5,2\n")
+    runs = runs_frame()
+    table = score(runs[runs["policy"] != "B"], load_reference(two))
+    assert table["held_A_most_pucks_home"].iloc[0]  # A leads C, as the reference says
+    one = tmp_path / "one.csv"
+    one.write_text("policy,pucks_home,collisions\nA,10,8\n")
+    with pytest.raises(UsageError, match=r"^scoring needs at least two policies in both"):
+        score(runs, load_reference(one))
 
 
 def test_score_writes_scores_csv_and_prints_the_best(tmp_path, capsys):
