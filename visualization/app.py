@@ -43,7 +43,7 @@ if "solara.server.starlette" in sys.modules:  # served: the server's log tells o
 def rest_of_frame(started: float) -> float:
     """What is left of a frame's time (``FRAME_S``) begun at ``started`` (``perf_counter``
     seconds), once the frame is shown: play waits it out, so that it shows at most 1 / FRAME_S
-    frames a second, and none at all if the frame took longer."""
+    frames a second; below 0 (no wait) for a frame that took longer."""
     return FRAME_S - (time.perf_counter() - started)
 
 
