@@ -384,16 +384,25 @@ def saved_figures(monkeypatch) -> list:
 def test_every_line_of_the_trajectory_figure_is_at_least_a_pixel_wide(tmp_path, saved_figures):
     """figures' rule: a line thinner than a pixel at the saved resolution fades out (the home's
     outline, the rings of the puck cells, the panels' frames)."""
-    from matplotlib.collections import Collection
-    from matplotlib.lines import Line2D
-    from matplotlib.patches import Patch
-
     from swarm_forage.experiments import figures
 
     seen = observe_set(ForagingScenario(policy="greedy", runs=2, steps_per_run=400), 5)
     figures.trajectory_figure(seen, "greedy", tmp_path / "trajectory.png")
     [(fig, dpi)] = saved_figures
-    widths = []  # (what, points) of every line that is drawn
+    widths = drawn_lines(fig)
+    kinds = {type(a).__name__ for a, _ in widths}
+    assert {"QuadContourSet", "PathCollection", "Spine"} <= kinds  # home, puck rings, frames
+    thin = [(type(a).__name__, w) for a, w in widths if w * dpi / 72 < 1]
+    assert not thin, f"lines under a pixel wide at {dpi} dpi: {thin}"
+
+
+def drawn_lines(fig) -> list:
+    """(artist, width in points) of every line ``fig`` draws."""
+    from matplotlib.collections import Collection
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    widths = []
     for artist in fig.findobj(lambda a: a.get_visible()):
         if isinstance(artist, Line2D) and artist.get_linestyle() not in ("None", " ", ""):
             widths.append((artist, artist.get_linewidth()))
@@ -401,10 +410,7 @@ def test_every_line_of_the_trajectory_figure_is_at_least_a_pixel_wide(tmp_path, 
             widths += [(artist, w) for w in artist.get_linewidths() if w > 0]
         elif isinstance(artist, Patch) and artist.get_edgecolor()[3] > 0:
             widths += [(artist, artist.get_linewidth())] if artist.get_linewidth() > 0 else []
-    kinds = {type(a).__name__ for a, _ in widths}
-    assert {"QuadContourSet", "PathCollection", "Spine"} <= kinds  # home, puck rings, frames
-    thin = [(type(a).__name__, w) for a, w in widths if w * dpi / 72 < 1]
-    assert not thin, f"lines under a pixel wide at {dpi} dpi: {thin}"
+    return widths
 
 
 @pytest.mark.parametrize("arena", [None, "second"])  # the world's square grid; 14 x 12 cells
@@ -484,7 +490,9 @@ def test_the_learning_curves_figure_draws_each_policys_mean_in_a_panel_per_metri
         ]
     )
     figures.learning_curves_figure(runs, tmp_path / "curves.png")
-    [(fig, _)] = saved_figures
+    [(fig, dpi)] = saved_figures
+    thin = [(type(a).__name__, w) for a, w in drawn_lines(fig) if w * dpi / 72 < 1]
+    assert not thin, f"lines under a pixel wide at {dpi} dpi: {thin}"  # the trajectory's rule
     assert (tmp_path / "curves.png").stat().st_size > 0
     assert [ax.get_ylabel() for ax in fig.axes] == [get_metric(n).label for n in names]
     width, height = fig.get_size_inches()
@@ -583,7 +591,7 @@ def test_the_table_figure_draws_a_policy_of_one_set_and_keeps_every_panel_on_the
     fig.canvas.draw()
     page = fig.bbox
     panels = [ax for ax in fig.axes if ax.get_xlabel()]
-    assert len(panels) == len(table_metrics())
+    assert len(panels) == len(fig.axes) == len(table_metrics())  # one a metric, none empty
     for ax in panels:
         box = ax.get_tightbbox()
         assert page.x0 <= box.x0 and box.x1 <= page.x1 and page.y0 <= box.y0, ax.get_xlabel()
