@@ -183,12 +183,17 @@ def test_a_spec_written_as_toml_reads_back_to_the_same_spec_and_tasks(tmp_path):
         text = spec.to_toml()
         again = load_spec(write(tmp_path, text, f"{spec.name}.toml"))
         assert again == spec and again.digest == spec.digest, text
+    # a spec's plugin files are written with it (and no plugins line without them)
+    import tomllib
+    from dataclasses import replace
+
+    plugged = replace(specs[-1], plugins=("/somewhere/my_policies.py",))
+    assert tomllib.loads(plugged.to_toml())["sweep"]["plugins"] == ["/somewhere/my_policies.py"]
+    assert "plugins" not in tomllib.loads(specs[-1].to_toml())["sweep"]
     # seeds spawned from a root are written as the count and the root, and spawn the same
     root = parse_spec({"sweep": {"seeds": 3, "root_seed": 11}}).to_toml()
     assert "seeds = 3\nroot_seed = 11\n" in root
     # any other seeds as their list, even beside a root (a spec made in Python, not parsed)
-    from dataclasses import replace
-
     for seeds in [(0,), (0, 1, 2), (2**63 - 1,)]:
         other = replace(parse_spec({"sweep": {"seeds": 3, "root_seed": 11}}), seeds=seeds)
         assert load_spec(write(tmp_path, other.to_toml())).seeds == seeds
