@@ -626,6 +626,10 @@ def test_charts_show_the_latest_values() -> None:
     assert "2 of 40 runs finished" in learning and "run length (steps): 400" in learning
     xs, ys = charts.sample(steps, steps, 100)
     assert len(xs) <= 100 and xs[0] == 0 and xs[-1] == 500
+    for few in (steps[:7], steps[:1], steps[:0]):  # no more than asked: kept whole, even none
+        xs, ys = charts.sample(few, few, 100)
+        np.testing.assert_array_equal(xs, few)
+        np.testing.assert_array_equal(ys, few)
 
 
 def polyline_points(svg: str) -> list[tuple[int, int]]:

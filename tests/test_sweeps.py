@@ -626,6 +626,12 @@ def test_a_sweeps_listed_seeds_may_be_any_of_0_to_2_to_the_63_less_1():
     assert parse_spec({"sweep": {"seeds": [0, 2**63 - 1]}}).seeds == (0, 2**63 - 1)
 
 
+def test_a_sweep_file_that_is_not_utf8_is_one_clear_line(tmp_path, capsys):
+    spec = tmp_path / "latin.toml"
+    spec.write_bytes('[sweep]\nname = "café"\n'.encode("latin-1"))
+    _sweep_fails(capsys, [str(spec), "--out", str(tmp_path / "out")], "cannot read sweep file")
+
+
 def test_spec_errors_are_value_errors_with_one_line():
     with pytest.raises(SpecError, match="range start = 'a' is not a number"):
         parse_spec({"vary": {"alpha": {"start": "a", "stop": 1, "step": 1}}})
@@ -688,7 +694,8 @@ def test_a_store_whose_runs_cannot_be_read_is_refused_in_one_line(tmp_path, caps
 def test_a_changed_sweep_file_over_old_results_is_refused_unless_forced(tmp_path, capsys):
     spec, out = write(tmp_path, TINY), tmp_path / "out"
     assert main(["sweep", str(spec), "--out", str(out), "--workers", "1"]) == 0
-    assert "4 tasks (2 combinations x 2 seeds), 0 already stored" in capsys.readouterr().err
+    said = capsys.readouterr().err  # where they run: here, in one process (no scheduler)
+    assert "4 tasks (2 combinations x 2 seeds), 0 already stored, 4 to run on 1 local" in said
     spec.write_text(TINY + "\n# a comment does not change the sweep\n")
     assert main(["sweep", str(spec), "--out", str(out), "--workers", "1"]) == 0
     assert "4 already stored, 0 to run" in capsys.readouterr().err
