@@ -103,6 +103,24 @@ class Bench:
         return as_move(self._out.move)
 
 
+class Clock:
+    """``time`` for a module that reads only ``time.perf_counter``: a clock of the test's own,
+    which moves only when the test moves it (``now``), so timings are exact, not measured."""
+
+    def __init__(self, now: float = 1000.0) -> None:
+        self.now = now
+
+    def perf_counter(self) -> float:
+        return self.now
+
+
+def own_clock(monkeypatch: pytest.MonkeyPatch, module: Any) -> Clock:
+    """Give ``module`` a ``Clock`` for its ``time``; returns the clock."""
+    clock = Clock()
+    monkeypatch.setattr(module, "time", clock)
+    return clock
+
+
 @pytest.fixture
 def scenario() -> ForagingScenario:
     return ForagingScenario()

@@ -35,6 +35,7 @@ from swarm_forage.visualization.session import (  # noqa: E402
     build_scenario,
     problem,
 )
+from tests.conftest import own_clock  # noqa: E402
 
 SMALL = {**DEFAULTS, "steps_per_run": 60, "runs": 3}
 
@@ -189,15 +190,12 @@ def test_play_waits_out_each_frames_time_before_the_next(app: Rendered, monkeypa
 
 
 def test_the_wait_after_a_frame_is_what_its_work_left_of_the_frames_time(monkeypatch) -> None:
-    from types import SimpleNamespace
-
     from swarm_forage.visualization import app as served
 
-    now = [100.0]
-    monkeypatch.setattr(served, "time", SimpleNamespace(perf_counter=lambda: now[0]))
-    now[0] = 100.0 + served.FRAME_S / 4  # the frame's model, drawing and sending took a quarter
+    clock = own_clock(monkeypatch, served)
+    clock.now = 100.0 + served.FRAME_S / 4  # the frame's model, drawing and sending took a quarter
     assert served.rest_of_frame(100.0) == pytest.approx(0.75 * served.FRAME_S)
-    now[0] = 100.0 + 2 * served.FRAME_S  # a frame slower than the cap: no wait
+    clock.now = 100.0 + 2 * served.FRAME_S  # a frame slower than the cap: no wait
     assert served.rest_of_frame(100.0) == pytest.approx(-served.FRAME_S)
 
 
@@ -257,17 +255,14 @@ def test_step_is_offered_while_paused_in_a_set_not_done(app: Rendered) -> None:
 def test_advance_says_the_seconds_its_rounds_took(monkeypatch) -> None:
     """What the app's timings show as the model's share of a frame: on a clock of our own where
     a round costs 0.25 s, four rounds took 1 s (and the set's end stops the count early)."""
-    from types import SimpleNamespace
-
     from swarm_forage.visualization import session
 
-    clock = [5000.0]
-    monkeypatch.setattr(session, "time", SimpleNamespace(perf_counter=lambda: clock[0]))
+    clock = own_clock(monkeypatch, session)
     model = AppModel(SMALL)
     stepped = model.step
 
     def step() -> None:
-        clock[0] += 0.25
+        clock.now += 0.25
         stepped()
 
     monkeypatch.setattr(model, "step", step)
@@ -280,19 +275,17 @@ def test_a_frames_transport_time_is_the_time_its_widget_took(monkeypatch) -> Non
     """Painter.show's (render, transport) seconds, on a clock of our own where drawing takes
     no time and each of the widget's seven values costs 0.125 s to set."""
     import contextlib
-    from types import SimpleNamespace
 
     from swarm_forage.visualization import live
 
-    clock = [1000.0]
-    monkeypatch.setattr(live, "time", SimpleNamespace(perf_counter=lambda: clock[0]))
+    clock = own_clock(monkeypatch, live)
 
     class Widget:
         def hold_sync(self):
             return contextlib.nullcontext()
 
         def __setattr__(self, name, value):
-            clock[0] += 0.125
+            clock.now += 0.125
             object.__setattr__(self, name, value)
 
     painter = Painter()

@@ -229,6 +229,12 @@ def test_a_survivor_is_rechecked_through_the_packages_links_and_counted_as_the_s
     subprocess.run(["git", "init", "-q"], cwd=tmp_path, check=True)
     subprocess.run(["git", "apply", "-"], cwd=tmp_path, input=patch, text=True, check=True)
     assert target.read_text() == "LIMIT = 4\nX = 1\n"
+    # the suite as make test runs it: its pytest line's options, then -x
+    makefile = (TOOL.parent.parent / "Makefile").read_text()
+    [line] = [x for x in makefile.splitlines() if "-m pytest" in x]
+    options = line.split("-m pytest", 1)[1].replace("$(TEST_WORKERS)", "auto").split()
+    options = [o for o in options if not o.startswith("--durations")]  # a report, not a run
+    assert " ".join(options) in " ".join(recheck.SUITE) and "-x" in recheck.SUITE
     assert recheck.first_failure("x\nFAILED tests/test_a.py::test_b - assert 1\n") == (
         "tests/test_a.py::test_b"
     )

@@ -24,6 +24,7 @@ from swarm_forage.model.scenario import ForagingScenario
 from swarm_forage.model.state import EVENT_COLUMNS
 from swarm_forage.visualization.record import Panel, Plan, Written, frames, record
 from swarm_forage.visualization.scene import Scene, View
+from tests.conftest import own_clock
 
 FORAGE = [sys.executable, "-m", "swarm_forage.cli"]
 TINY = {"policy": "fifo-list", "runs": 3, "steps_per_run": 150}
@@ -236,35 +237,43 @@ def test_the_encoding_rate_said_is_frames_over_the_seconds_encoding_took() -> No
 # --- forage run: the trajectory figure and the event log ---------------------------------------
 
 
+def on_each_frame(monkeypatch, act) -> None:
+    """``act(k)`` as ``record`` has computed its k-th frame, before it encodes it."""
+    from swarm_forage.visualization import record as recording
+
+    computed = recording.frames
+
+    def computing(plan, update):
+        for k, frame in enumerate(computed(plan, update)):
+            act(k)
+            yield frame
+
+    monkeypatch.setattr(recording, "frames", computing)
+
+
 def test_the_encoding_time_is_the_writers_alone_and_the_wall_time_all_of_it(
     tmp_path: Path, monkeypatch
 ) -> None:
     """On a clock of our own: a frame costs 0.25 s to compute and 0.5 s to encode, closing the
     video 2 s; encode_seconds counts only the writer's time, seconds everything."""
-    from types import SimpleNamespace
-
     from swarm_forage.visualization import record as recording
 
-    clock = [1000.0]
-    monkeypatch.setattr(recording, "time", SimpleNamespace(perf_counter=lambda: clock[0]))
+    clock = own_clock(monkeypatch, recording)
 
     def costs(method, seconds):
         def timed(self, *args):
-            clock[0] += seconds
+            clock.now += seconds
             return method(self, *args)
 
         return timed
 
     monkeypatch.setattr(recording._Writer, "add", costs(recording._Writer.add, 0.5))
     monkeypatch.setattr(recording._Writer, "close", costs(recording._Writer.close, 2.0))
-    computed = recording.frames
 
-    def computing(plan, update):
-        for frame in computed(plan, update):
-            clock[0] += 0.25
-            yield frame
+    def compute(k: int) -> None:
+        clock.now += 0.25
 
-    monkeypatch.setattr(recording, "frames", computing)
+    on_each_frame(monkeypatch, compute)
     plan = Plan(TINY, seed=1, runs=(1,), every=50, view=View("max-q-0"))
     done = record(plan, tmp_path / "clip.gif", show_progress=False)
     assert done.frames > 2
@@ -279,8 +288,6 @@ def test_an_interrupted_mp4_recording_closes_its_encoder_and_leaves_no_file(
     and neither the video nor its temporary file is left behind."""
     import imageio.v2 as imageio_v2
 
-    from swarm_forage.visualization import record as recording
-
     opened = []
     open_writer = imageio_v2.get_writer
 
@@ -289,15 +296,12 @@ def test_an_interrupted_mp4_recording_closes_its_encoder_and_leaves_no_file(
         return opened[-1]
 
     monkeypatch.setattr(imageio_v2, "get_writer", get_writer)
-    computed = recording.frames
 
-    def interrupted(plan, update):
-        for k, frame in enumerate(computed(plan, update)):
-            if k == 3:
-                raise KeyboardInterrupt
-            yield frame
+    def interrupt(k: int) -> None:
+        if k == 3:
+            raise KeyboardInterrupt
 
-    monkeypatch.setattr(recording, "frames", interrupted)
+    on_each_frame(monkeypatch, interrupt)
     plan = Plan(TINY, seed=1, runs=(1,), every=10, view=View())
     with pytest.raises(KeyboardInterrupt):
         record(plan, tmp_path / "clip.mp4", show_progress=False)

@@ -30,7 +30,9 @@ from pathlib import Path
 from typing import NoReturn
 
 ROOT = Path(__file__).resolve().parent.parent
-ANNOTATION = "equivalent: the mutant changes only annotations"
+sys.path.insert(0, str(ROOT / "tools"))
+from mutation import ANNOTATION  # noqa: E402  (what mutation.py's test prints for such a mutant)
+
 SUITE = ["-m", "pytest", "-x", "-q", "-rf", "-p", "no:cacheprovider"]
 SUITE += ["-n", "auto", "--dist", "loadgroup", "--warm-kernels"]
 
