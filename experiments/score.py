@@ -59,10 +59,6 @@ class Finding:
     most: bool
 
     @property
-    def label(self) -> str:
-        return f"{self.policy} {'most' if self.most else 'fewest'} {self.column}"
-
-    @property
     def key(self) -> str:
         return f"{self.policy}_{'most' if self.most else 'fewest'}_{self.column}"
 

@@ -812,6 +812,30 @@ def test_timings_count_frames_a_second_between_the_first_and_the_last() -> None:
         assert t.summary().startswith("server: 2.0 frames/s · 40 steps/s · per frame"), start
 
 
+def test_timings_keep_the_last_size_frames_of_each_part() -> None:
+    """The summary is of the recent frames: the oldest goes as one more than ``size`` comes."""
+    t = Timings(size=3)
+    for k in range(1, 6):
+        t.add(k / 1000, 2 * k / 1000, 3 * k / 1000, 10 * k)
+    assert list(t.model) == [0.003, 0.004, 0.005] and list(t.steps) == [30, 40, 50]
+    assert len(t.render) == len(t.transport) == len(t.sent) == 3
+    assert "model 4.0 ms · render 8.0 ms · transport 12.0 ms" in t.summary()
+
+
+def test_a_runs_series_keeps_every_step_of_a_run_however_long() -> None:
+    from swarm_forage.visualization.session import RunSeries
+
+    series = RunSeries(("pucks_home", "collisions"))
+    for step in range(3000):  # beyond the first allocation of rows
+        series.add(step, np.array([step // 100, 2 * step]))
+    assert series.steps.tolist() == list(range(3000))
+    assert series.column("collisions").tolist() == [2 * k for k in range(3000)]
+    assert series.column("pucks_home")[-1] == 29
+    series.restart()
+    series.add(0, np.array([0, 0]))
+    assert series.steps.tolist() == [0]
+
+
 def test_settings_validation() -> None:
     assert problem(SMALL) is None
     assert problem({**SMALL, "n0": 20}) == "n0 = 20 must lie in [n_min, n_max] = [2, 15]"
@@ -950,3 +974,70 @@ def test_the_card_lists_the_runs_last_events_each_once_oldest_first(
         seen = max(seen, len(mine))
     assert seen > 0  # events were listed
     assert ahead or seen == LAST_EVENTS  # in the set's first runs, the list fills up
+
+
+def test_forage_app_serves_this_app_with_solara_offline_and_stops_quietly(monkeypatch):
+    """``forage app``: ``solara run`` of this package's app on the port and host asked, in
+    production, opening no browser and asking nothing of the internet, with the server's
+    settings as defaults that the user's environment overrides; Ctrl-C ends it with 0."""
+    import sys
+
+    import swarm_forage.visualization as served
+    from swarm_forage.cli import main
+
+    calls = []
+
+    def call(command, env):
+        calls.append((command, env))
+        return 3
+
+    monkeypatch.setattr(served.subprocess, "call", call)
+    monkeypatch.setenv("SOLARA_KERNEL_CULL_TIMEOUT", "5s")
+    monkeypatch.delenv("MALLOC_ARENA_MAX", raising=False)
+    assert main(["app", "--port", "8800", "--host", "0.0.0.0"]) == 3  # the server's own code
+    ((command, env),) = calls
+    assert command[:5] == [sys.executable, "-m", "solara", "run", str(served.APP)]
+    assert served.APP.name == "app.py" and served.APP.is_file()
+    flags = command[5:]
+    assert (
+        flags[flags.index("--port") + 1] == "8800" and flags[flags.index("--host") + 1] == "0.0.0.0"
+    )
+    assert {"--production", "--no-open", "--no-check-version"} <= set(flags)
+    assert env["SOLARA_KERNEL_CULL_TIMEOUT"] == "5s"  # the user's setting wins
+    assert env["MALLOC_ARENA_MAX"] == served.SERVER_ENV["MALLOC_ARENA_MAX"]
+    assert env["PATH"] == served.os.environ["PATH"]
+
+    def interrupted(command, env):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(served.subprocess, "call", interrupted)
+    assert main(["app"]) == 0
+
+
+def test_a_policys_reading_is_a_choice_of_its_declared_readings_and_reaches_the_model(
+    app: Rendered,
+) -> None:
+    """A policy parameter with choices (Boltzmann's temperature form) is a select of exactly
+    the declared choices, at the scenario's value; the one picked is the next model's."""
+    from swarm_forage.model.scenario import PARAMETERS
+
+    app.field(v.Select, "policy").v_model = "boltzmann"
+    for name in ("temperature_form", "temperature_clock"):
+        param = PARAMETERS[name]
+        field = app.field(v.Select, param.label)
+        assert list(field.items) == list(param.choices) and field.v_model == param.default
+    form = PARAMETERS["temperature_form"]
+    other = next(c for c in form.choices if c != form.default)
+    app.field(v.Select, form.label).v_model = other
+    app.button("Reset").click()
+    assert app.model.value.scenario.temperature_form == other
+
+
+def test_a_slider_needs_both_ends_declared_or_given() -> None:
+    from swarm_forage.visualization.controls import SLIDER_MAX, slider_range
+
+    with pytest.raises(ValueError, match="policy is declared without a lower bound"):
+        slider_range("policy")
+    assert "steps_per_run" not in SLIDER_MAX
+    with pytest.raises(ValueError, match="steps_per_run is declared without an upper bound"):
+        slider_range("steps_per_run")

@@ -75,6 +75,14 @@ def test_provenance_names_the_commit_of_the_checkout_or_none_outside_one(tmp_pat
     ).stdout.strip()
     monkeypatch.setattr(tables, "ROOT", checkout)
     assert tables.provenance()["git_commit"] == head
+    # no git on this machine, or one that hangs: no commit, and the results still written
+    for fault in (FileNotFoundError("git"), subprocess.TimeoutExpired("git", 5)):
+
+        def run(*args, fault=fault, **kwargs):
+            raise fault
+
+        monkeypatch.setattr(tables.subprocess, "run", run)
+        assert tables.provenance()["git_commit"] is None
 
 
 def test_run_on_either_engine_gives_the_same_numbers(tmp_path):
@@ -272,6 +280,28 @@ def test_reproduce_takes_runs_and_steps_as_its_presets_overrides(monkeypatch):
     assert main(args) == 130
     assert (seen["runs"], seen["steps_per_run"], seen["seed"]) == (3, None, 2013)
     assert seen["params"] == {"alpha": 0.2, "world": "calibrated"}
+
+
+@pytest.mark.parametrize(
+    ("outcome", "says"),
+    [
+        ({"interrupted": True}, "interrupted before any set finished; nothing to write"),
+        ({"failures": ["set x: boom"]}, "no set finished (see the failure above); nothing to"),
+    ],
+)
+def test_a_reproduce_that_finishes_no_set_says_why_and_writes_no_table(
+    tmp_path, capsys, monkeypatch, outcome, says
+):
+    from swarm_forage.experiments import reproduce
+    from swarm_forage.experiments.sweeps import Outcome
+
+    monkeypatch.setattr(reproduce, "run_planned", lambda *args, **kwargs: Outcome(**outcome))
+    out = tmp_path / "out"
+    args = ["reproduce", "--sets", "2", "--runs", "2", "--steps", "100", "--policies", "greedy"]
+    assert main([*args, "--workers", "1", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()  # the plan's line, then the refusal
+    assert len(err) == 2 and err[1].startswith(f"forage reproduce: error: {says}"), err
+    assert not (out / "table1.csv").exists() and not (out / "runs.csv").exists()
 
 
 def test_reproduce_prints_the_verdict_of_forage_score_under_its_table(tmp_path, capsys):

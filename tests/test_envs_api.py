@@ -297,11 +297,47 @@ def test_bad_actions_and_calls_out_of_order_get_one_clear_sentence():
         ({"max_cycles": 0}, "max_cycles = 0"),
         ({"render_mode": "window"}, "render_mode must be one of"),
         ({"rng": 3}, r"reset\(seed=...\)"),
+        ({"repulsion": "yes"}, "repulsion must be True or False, not 'yes'"),
+        ({"max_cycles": 2.5}, "max_cycles must be a whole number of rounds, not 2.5"),
+        ({"max_cycles": True}, "max_cycles must be a whole number of rounds, not True"),
+        ({"max_cycles": 5, "move_steps": "many"}, "move_steps"),
+        ({"observation": "local", "view": 3.0}, "view must be an odd whole number of cells"),
     ],
 )
 def test_parameters_go_through_the_models_names_and_checks(params, says):
     with pytest.raises(UsageError, match=says):
         foraging_v0.env(**params)
+
+
+def test_what_needs_an_episode_before_reset_is_one_line_saying_to_reset():
+    aec = foraging_v0.env(render_mode="rgb_array")
+    with pytest.raises(UsageError, match=r"^call reset\(\) before robot_state\(\)$"):
+        aec.robot_state("robot_0")
+    with pytest.raises(UsageError, match=r"^call reset\(\) before render\(\)$"):
+        aec.render()
+    parallel = foraging_v0.parallel_env(render_mode="rgb_array")
+    with pytest.raises(UsageError, match=r"^call reset\(\) before render\(\)$"):
+        parallel.render()
+    assert foraging_v0.parallel_env().render() is None  # no render mode: nothing to draw
+    parallel.reset(seed=1)
+    with pytest.raises(UsageError, match=r"^actions must be a dict of agent -> action, not \[0"):
+        parallel.step([0, 0, 0])
+
+
+@pytest.mark.parametrize("seed", [-1, True, 2.0, "7"])
+def test_a_seed_that_is_not_a_whole_number_from_0_is_one_line(seed):
+    with pytest.raises(UsageError, match=r"^seed must be a whole number >= 0, not "):
+        foraging_v0.env().reset(seed=seed)
+    foraging_v0.env().reset(seed=0)  # 0 is one
+
+
+def test_a_generator_is_drawn_before_reset_and_only_a_numpy_one_may_replace_it():
+    env = foraging_v0.env()
+    assert isinstance(env.np_random, np.random.Generator)  # asked before any reset
+    with pytest.raises(UsageError, match=r"^np_random must be a numpy Generator, not int$"):
+        env.np_random = 5
+    with pytest.raises(UsageError, match="name the other robots' policy with others="):
+        SingleRobotEnv(policy="greedy")
 
 
 def test_policy_agents_refuse_what_is_not_theirs():

@@ -110,6 +110,16 @@ def test_the_tables_refuse_a_damaged_metric_cell_in_one_line(cell, says):
         assert str(refused.value) == f"the results: {says}"
 
 
+def test_a_table_of_a_metric_the_results_lack_is_one_line_naming_it():
+    runs = pd.DataFrame({"policy": "p", "set": [1, 2], "seed": [5, 6], "run": [1, 1]})
+    for table in (
+        lambda: set_values(runs, ["pucks_home"]),
+        lambda: summarise(runs, metrics=["pucks_home"]),
+    ):
+        with pytest.raises(UsageError, match=r"^the results: there is no 'pucks_home' column$"):
+            table()
+
+
 def test_of_several_damaged_cells_the_refusal_names_the_first_by_row_then_column():
     """check_numbers: the first damaged cell by row, then in the columns' order, whichever
     column is checked first, so that fixing the file from the top meets them in turn."""

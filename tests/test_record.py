@@ -158,6 +158,9 @@ def test_versus_puts_two_policies_side_by_side() -> None:
         (["--runs", "one", "-o", "v.mp4"], "is not a list of run numbers"),
         (["--runs", "1", "-o", "v.mp4", "--every", "0"], "--every 0 must be at least 1"),
         (["--runs", "1", "-o", "v.mp4", "--robot", "3", "--overlay", "max-q-0"], "robots 0 to 2"),
+        (["--runs", ",", "-o", "v.mp4"], "--runs needs at least one run number, e.g. --runs 1,40"),
+        (["--runs", "1", "-o", "v.mp4", "--fps", "0"], "--fps 0.0 must be more than 0"),
+        (["--runs", "1", "-o", "v.mp4", "--fps", "-5"], "--fps -5.0 must be more than 0"),
     ],
 )
 def test_bad_record_arguments_get_one_line_and_exit_2(
@@ -169,6 +172,33 @@ def test_bad_record_arguments_get_one_line_and_exit_2(
     assert len(lines) == 1 and lines[0].startswith("forage record: error:"), lines
     assert message in lines[0]
     assert list(tmp_path.iterdir()) == []  # nothing written
+
+
+def test_a_video_named_by_a_folder_is_refused_and_the_folder_kept(tmp_path: Path, capsys) -> None:
+    folder = tmp_path / "v.mp4"
+    folder.mkdir()
+    assert main(["record", "--steps", "100", "--runs", "1", "-o", str(folder)]) == 2
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert line.endswith(f"-o {folder} is a folder, not a file") and folder.is_dir()
+    assert list(folder.iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    ("change", "says"),
+    [
+        ({"layout": "mosaic"}, "unknown layout 'mosaic' (known: sequence, side-by-side"),
+        ({"engine": "gpu"}, "unknown engine 'gpu' (known: kernel, mesa)"),
+    ],
+)
+def test_a_plan_of_an_unknown_layout_or_engine_is_refused_before_any_work(
+    tmp_path: Path, change, says
+) -> None:
+    from swarm_forage.errors import UsageError
+
+    plan = replace(Plan(TINY, seed=1, runs=(1,)), **change)
+    with pytest.raises(UsageError, match=re.escape(says)):
+        record(plan, tmp_path / "v.gif")
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_a_bad_record_option_exits_2_from_the_shell(tmp_path: Path) -> None:

@@ -217,6 +217,18 @@ def test_overlays_read_the_sets_state(bench_sim):
     assert visited.values[1, 1] == 2 and visited.values[3, 2] == 1
     assert np.isnan(visited.values[0, 0])  # never visited: clear
     assert overlay("none", b.sim, policy) is None
+    with pytest.raises(ValueError, match=r"^unknown overlay 'heat' \(known: none, "):
+        overlay("heat", b.sim, policy)  # the drawing refuses what it does not know
+    with pytest.raises(ValueError, match="needs the 'tabu-list' capability"):
+        overlay("tabu", b.sim, get_policy("greedy"))
+
+
+def test_an_image_format_not_known_is_refused_and_empty_text_draws_nothing():
+    with pytest.raises(ValueError, match=r"^unknown image format 'bmp' \(known: "):
+        picture.image_format("bmp")
+    image = np.full((20, 40, 3), 255, dtype=np.uint8)
+    assert lettering.write(image, 7, 3, "") == 7 and (image == 255).all()
+    assert lettering.write(image, 7, 3, "A") > 7 and (image < 255).any()
 
 
 def test_the_tabu_overlay_follows_the_capability(bench_sim):

@@ -22,6 +22,7 @@ from swarm_forage.errors import UsageError
 from swarm_forage.experiments.score import (
     beat_random,
     beat_random_line,
+    candidates,
     holm,
     lead_holds,
     load_reference,
@@ -189,6 +190,7 @@ def test_a_folder_without_results_says_so(tmp_path, capsys):
         ("policy,pucks_home,wibble\nA,1,2\nB,2,1\nC,3,3\n", "'wibble' is not a metric"),
         ("policy,pucks_home\nA,1\nB,2\nD,3\n", "no runs of 'D'"),
         ("pucks_home\n1\n2\n", "has no 'policy' column"),
+        ("policy\nA\nB\n", "has no columns to compare"),
         ("policy,pucks_home\nA,many\nB,2\n", "is not numeric"),
         # found by the fuzzer: a duplicated row made every lookup a Series (a traceback)
         ("policy,pucks_home,collisions\nA,1,8\nA,4,5\n", "lists policy 'A' twice"),
@@ -206,6 +208,36 @@ def test_bad_reference_tables_get_one_line_and_exit_code_2(
     assert main(["score", str(tmp_path), "--against", str(tmp_path / "ref.csv")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0], err
+
+
+def test_a_reference_table_that_is_not_there_is_one_line_naming_it(tmp_path, capsys):
+    runs_frame().to_csv(tmp_path / "runs.csv", index=False)
+    missing = tmp_path / "nowhere.csv"
+    args = ["score", str(tmp_path), "--against", str(missing)]
+    one_line_error(capsys, args, f"reference table {missing} not found")
+
+
+@pytest.mark.parametrize("alpha", ["0", "1", "-0.5", "1.5"])
+def test_a_significance_level_outside_0_to_1_is_one_line(tmp_path, capsys, alpha):
+    runs_frame().to_csv(tmp_path / "runs.csv", index=False)
+    (tmp_path / "ref.csv").write_text(REFERENCE)
+    args = ["score", str(tmp_path), "--against", str(tmp_path / "ref.csv"), "--alpha", alpha]
+    one_line_error(capsys, args, f"--alpha {float(alpha)} must lie in (0, 1)")
+
+
+def test_score_refuses_runs_without_a_column_the_reference_is_read_through(reference):
+    """The library's own check (the CLI's reading of runs.csv refuses such a file earlier)."""
+    with pytest.raises(UsageError, match="the results have no 'collisions' column"):
+        score(runs_frame().drop(columns="collisions"), reference)
+
+
+def test_a_reference_column_named_as_a_metric_of_no_declared_reference_reads_that_metric():
+    references = {m.reference for m in (*METRICS, *SET_METRICS) if m.reference}
+    plain = [name for name in metric_names() if name not in references]
+    assert plain  # e.g. steps, reward: no reference column of the paper's measures them
+    for name in plain:
+        assert candidates(name) == [name]
+    assert candidates("pucks_home") == [m.name for m in METRICS if m.reference == "pucks_home"]
 
 
 def test_malformed_results_get_one_line_and_exit_code_2(tmp_path, capsys):

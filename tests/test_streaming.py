@@ -38,6 +38,38 @@ FORAGE = [sys.executable, "-m", "swarm_forage.cli"]
 # --- streaming: chunks, never the whole set -----------------------------------------------------
 
 
+def test_a_csv_stopped_before_any_row_leaves_nothing_and_one_closed_twice_stays_whole(tmp_path):
+    """CsvStream: an error before the first row keeps neither the file nor a ``.partial`` one;
+    a second close (or an abandon after it) changes nothing."""
+    with pytest.raises(RuntimeError), CsvStream(tmp_path / "runs.csv") as empty:
+        raise RuntimeError("before any row")
+    assert empty.kept is None and list(tmp_path.iterdir()) == []
+    csv = CsvStream(tmp_path / "runs.csv")
+    csv.write(pd.DataFrame({"run": [1, 2]}))
+    csv.close()
+    csv.close()
+    assert csv.abandon() == tmp_path / "runs.csv" == csv.kept
+    assert [p.name for p in tmp_path.iterdir()] == ["runs.csv"]
+    assert (tmp_path / "runs.csv").read_text() == "run\n1\n2\n"
+
+
+def test_a_write_that_fails_keeps_the_old_file_and_leaves_no_temporary_one(tmp_path):
+    from swarm_forage.experiments.output import write_atomic
+
+    path = tmp_path / "runs.csv"
+    path.write_text("old\n")
+
+    def half(tmp: Path) -> None:
+        tmp.write_text("half a ta")
+        raise OSError("disk full")
+
+    with pytest.raises(OSError, match="disk full"):
+        write_atomic(path, half)
+    assert path.read_text() == "old\n" and [p.name for p in tmp_path.iterdir()] == ["runs.csv"]
+    write_atomic(path, lambda tmp: tmp.write_text("new\n"))
+    assert path.read_text() == "new\n" and [p.name for p in tmp_path.iterdir()] == ["runs.csv"]
+
+
 @pytest.mark.parametrize("engine", ["kernel", "mesa"])
 def test_a_set_streams_in_chunks_of_at_most_chunk_runs(monkeypatch, engine):
     monkeypatch.setattr(kernel, "CHUNK_RUNS", 4)
@@ -116,6 +148,37 @@ def test_ctrl_c_keeps_the_finished_runs_under_a_name_that_is_not_complete(
     meta = json.loads((out / "provenance.json").read_text())
     assert meta["status"] == "interrupted" and meta["runs_finished"] == 10
     assert meta["files"] == ["runs.csv.partial"]
+
+
+def test_ctrl_c_keeps_the_event_log_so_far_beside_the_finished_runs(tmp_path, capsys, monkeypatch):
+    import swarm_forage.experiments.runner as runner
+
+    def interrupted(watch):
+        yield from itertools_islice(watch.chunks(), 1)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(kernel, "CHUNK_RUNS", 5)
+    monkeypatch.setattr(runner, "watch_chunks", interrupted)
+    out = tmp_path / "run"
+    args = ["run", "--runs", "40", "--steps", "50", "--events", "--out", str(out)]
+    assert main(args) == 130
+    assert not (out / "events.csv").exists()
+    events = pd.read_csv(out / "events.csv.partial")
+    assert len(events) and set(events["run"]) <= set(range(1, 6))
+    meta = json.loads((out / "provenance.json").read_text())
+    assert meta["status"] == "interrupted"
+    assert sorted(meta["files"]) == ["events.csv.partial", "runs.csv.partial"]
+
+
+def test_a_map_with_cells_the_starts_cannot_reach_says_so_and_runs(tmp_path, capsys):
+    pocket = tmp_path / "pocket.txt"
+    pocket.write_text(".P...\n##RH.\n.#...\n")  # the south-west cell walled off
+    out = tmp_path / "run"
+    args = ["run", "--map", str(pocket), "--param", "robots=1", "--param", "pucks=1", "--runs", "2"]
+    assert main([*args, "--steps", "50", "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert f"map {pocket}: 1 free cell(s) cannot be reached from the starts" in err
+    assert len(pd.read_csv(out / "runs.csv")) == 2
 
 
 def test_ctrl_c_while_drawing_the_trajectory_leaves_provenance_marked_interrupted(

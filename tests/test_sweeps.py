@@ -611,6 +611,20 @@ def test_metrics_in_the_sweep_file_choose_the_exported_metrics(tmp_path):
         ('[fixed]\npolicy = "no-such"\n', "no-such"),
         ("[sweeep]\nseeds = 2\n", "unknown table [sweeep]"),
         ('[sweep]\nname = "a/b"\n', "must be letters"),
+        ("[sweep]\nseedz = 2\n", "unknown key [sweep] seedz (did you mean 'seeds'?)"),
+        ("fixed = 3\n", "fixed must be a table [fixed], not a value"),
+        ("[fixed]\nalpha = 0.1\n[vary]\nalpha = [0.2, 0.3]\n", "alpha is both in [fixed] and"),
+        ("[sweep]\nseeds = [1, 2]\nroot_seed = 3\n", "root_seed only applies when seeds"),
+        ("[sweep]\nseeds = []\n", "seeds = [] is empty"),
+        ("[sweep]\nseeds = 0\n", "seeds = 0 must be a count (an integer >= 1)"),
+        ("[sweep]\nroot_seed = -1\n", "root_seed = -1 is not a non-negative integer"),
+        ("[sweep]\nroot_seed = true\n", "root_seed = True is not a non-negative integer"),
+        ("[sweep]\nmetrics = []\n", "metrics = [] must be a non-empty list of names"),
+        ('[sweep]\nmetrics = "reward"\n', "metrics = 'reward' must be a non-empty list"),
+        ('[sweep]\nmetrics = ["rewrd"]\n', "unknown metric 'rewrd' (did you mean 'reward'?)"),
+        ("[fixed]\nalpha = [0.1]\n", "[fixed] alpha must be a single value, not [0.1]"),
+        ("[vary]\nalpha = 0.1\n", "[vary] alpha must be a list or a range"),
+        ("[vary]\nalpha = [0.1, 0.1]\n", "[vary] alpha lists a value twice"),
     ],
 )
 def test_a_bad_sweep_file_is_one_clear_line_and_exit_2(tmp_path, capsys, text, words):
@@ -624,6 +638,11 @@ def test_a_bad_sweep_file_is_one_clear_line_and_exit_2(tmp_path, capsys, text, w
 
 def test_a_sweeps_listed_seeds_may_be_any_of_0_to_2_to_the_63_less_1():
     assert parse_spec({"sweep": {"seeds": [0, 2**63 - 1]}}).seeds == (0, 2**63 - 1)
+
+
+def test_a_sweep_of_one_seed_drawn_from_root_seed_0_is_taken():
+    spec = parse_spec({"sweep": {"seeds": 1, "root_seed": 0}})
+    assert len(spec.seeds) == 1 and spec.root_seed == 0
 
 
 def test_a_sweep_file_that_is_not_utf8_is_one_clear_line(tmp_path, capsys):
@@ -982,3 +1001,103 @@ def test_a_store_of_one_engine_refuses_the_other_engines_sweep_unless_forced(tmp
     assert store.meta()["engine"] == first
     store.claim({**meta, "engine": then}, force=True)
     store.close()
+
+
+# --- the store itself --------------------------------------------------------------------------
+
+
+def test_a_store_never_claimed_reads_as_empty(tmp_path):
+    """A folder's store before any sweep claimed it: no meta, no tasks, no runs, and an empty
+    table of the run and label columns (what export writes for it), not an SQL error."""
+    from swarm_forage.experiments.store import LABEL_COLUMNS, Store
+
+    store = Store(tmp_path)
+    try:
+        assert store.meta() == {} and store.done_keys() == set() and store.rulebooks() == set()
+        assert list(store.iter_runs(["pucks_home"])) == []
+        runs = store.runs()
+        assert runs.empty and list(runs.columns) == [*run_columns(), *LABEL_COLUMNS]
+    finally:
+        store.close()
+
+
+def test_a_store_of_another_schema_is_refused_before_anything_is_written(tmp_path):
+    from swarm_forage.experiments.store import SCHEMA, Store, StoreError
+
+    meta = {"sweep_hash": "ab" * 20, "name": "tiny", "engine": "kernel"}
+    store = Store(tmp_path)
+    store.claim(meta)
+    store.db.execute("UPDATE meta SET value = ? WHERE key = 'schema'", (str(SCHEMA + 1),))
+    store.close()
+    again = Store(tmp_path)
+    try:
+        with pytest.raises(StoreError, match=f"has schema {SCHEMA + 1}, not {SCHEMA}"):
+            again.claim(meta, force=True)
+        assert again.meta()["schema"] == str(SCHEMA + 1)
+    finally:
+        again.close()
+
+
+def test_a_task_stored_again_is_refused_and_its_first_runs_kept(tmp_path):
+    """Store.add: False for a task already stored (a resumed or doubled worker's result), and
+    the stored rows stay as they were."""
+    import json
+
+    from swarm_forage.experiments.store import Store
+
+    out = tmp_path / "out"
+    assert main(["sweep", str(write(tmp_path, TINY)), "--out", str(out), "--workers", "1"]) == 0
+    store = Store(out)
+    try:
+        before = store.runs()
+        cursor = store.db.execute("SELECT * FROM tasks LIMIT 1")
+        info = dict(zip([d[0] for d in cursor.description], cursor.fetchone(), strict=True))
+        info["params"] = json.loads(info["params"])
+        rows = before[before["task"] == info["key"]][["sweep", *run_columns()]].copy()
+        rows["pucks_home"] += 1
+        assert store.add(info, rows) is False
+        pd.testing.assert_frame_equal(store.runs(), before)
+    finally:
+        store.close()
+
+
+def test_a_task_that_raises_in_a_worker_is_a_failed_task_not_stored(tmp_path, monkeypatch, capsys):
+    """The pool's path: a worker's task that raises comes back as its error (``execute``), is
+    reported and not stored; the others are."""
+    real = sweeps.run_task
+
+    def flaky(task):
+        if task.seed == 4 and task.params["policy"] == "fifo-list":
+            raise RuntimeError("boom")
+        return real(task)
+
+    monkeypatch.setattr(sweeps, "run_task", flaky)  # the workers, in this process
+    monkeypatch.setattr(
+        sweeps, "run_local", lambda todo, workers: ((p, sweeps.execute(p.task)) for p in todo)
+    )
+    out = tmp_path / "out"
+    assert main(["sweep", str(write(tmp_path, TINY)), "--out", str(out), "--workers", "2"]) == 1
+    err = capsys.readouterr().err
+    assert "1 task(s) failed and were not stored" in err and "RuntimeError: boom" in err
+    assert stored_tasks(out / "sweep.sqlite") == 3
+
+
+def test_an_export_that_cannot_be_written_is_one_line_and_writes_nothing(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["sweep", str(write(tmp_path, TINY)), "--out", str(out), "--workers", "1"]) == 0
+    capsys.readouterr()
+    target = tmp_path / "no" / "such" / "runs.csv"
+    one_line_error(capsys, ["export", str(out), "-o", str(target)], f"cannot write {target}")
+    assert not target.parent.exists()
+
+
+def test_an_export_into_a_pipe_closed_early_ends_quietly(tmp_path):
+    """``forage export DIR | head``: the reader gone, export stops without a traceback, exit 0."""
+    out = tmp_path / "out"
+    assert main(["sweep", str(write(tmp_path, TINY)), "--out", str(out), "--workers", "1"]) == 0
+    proc = subprocess.Popen(
+        [*FORAGE, "export", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE
+    )
+    proc.stdout.close()  # before it writes: its first write finds no reader
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=120) == 0 and err == ""
