@@ -269,7 +269,8 @@ def one_sided_p(ours: np.ndarray, other: np.ndarray, most: bool) -> float:
 
 def lead_holds(leader: np.ndarray, others: list[np.ndarray], most: bool, alpha: float) -> tuple:
     """Is ``leader`` above (``most``) or below every one of ``others``? Returns
-    ``(held, worst adjusted p)``: one-sided Welch tests, Holm-corrected."""
+    ``(held, worst adjusted p)``: one-sided Welch tests, Holm-corrected; held when the worst
+    adjusted p is below ``alpha`` (a p of exactly ``alpha`` is not significant at ``alpha``)."""
     p_values = [one_sided_p(leader, other, most) for other in others]
     adjusted = holm(p_values)
     worst = max(adjusted) if adjusted else 1.0

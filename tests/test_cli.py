@@ -367,6 +367,34 @@ def test_reproduces_defaults_are_the_papers_protocol_as_the_readme_gives_it():
     assert (sets, runs, steps) == (10, 40, 30_000)
 
 
+def test_the_numbers_the_readmes_synopsis_gives_for_an_option_are_its_defaults():
+    """Each ``[--option N]`` of the README's synopsis (``forage record ... --robot 0] [--fps
+    30]``) is what the command does without the option (reproduce's preset: the test above)."""
+    import re
+
+    from swarm_forage.cli import build_parser
+
+    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    block = readme.split("## The `forage` command", 1)[1].split("```sh", 1)[1].split("```")[0]
+    subparsers = next(
+        a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction)
+    ).choices
+    checked = set()
+    for line in block.replace("\\\n", " ").splitlines():
+        if not line.startswith("forage "):
+            continue
+        command = line.split()[1]
+        for optional in re.findall(r"\[([^\]]*)\]", line):
+            for flag, number in re.findall(r"(--[a-z-]+) (\d+(?:\.\d+)?)\b", optional):
+                default = subparsers[command].get_default(flag[2:].replace("-", "_"))
+                if command == "reproduce" and default is None:
+                    continue  # the paper's preset
+                assert default == float(number), (command, flag, number, default)
+                checked.add((command, flag))
+    assert {("record", "--robot"), ("record", "--fps"), ("record", "--every")} <= checked
+    assert {("app", "--port"), ("reproduce", "--seed")} <= checked
+
+
 def test_reproduce_quick_runs_the_small_preset_its_help_gives(tmp_path, capsys):
     """--quick without --sets, --runs or --steps: the preset ``forage reproduce --help`` gives
     (2 sets x 5 runs x 3000 steps); without --quick, the paper's (above)."""

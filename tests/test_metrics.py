@@ -167,6 +167,12 @@ def test_a_long_damaged_cell_is_quoted_in_part_to_keep_the_refusal_one_short_lin
     short = runs.assign(pucks_home=[1, "1.5,2"])  # one that fits is quoted whole
     with pytest.raises(UsageError, match=r": '1\.5,2' is not a number$"):
         set_values(short, ["pucks_home"])
+    for length, whole in ((38, True), (39, False)):  # quoted, 40 characters fit, 41 do not
+        cell = "x" * length
+        with pytest.raises(UsageError) as refused:
+            set_values(runs.assign(pucks_home=[1, cell]), ["pucks_home"])
+        quoted = str(refused.value)[len(head) : -len(" is not a number")]
+        assert (quoted == repr(cell)) == whole and len(quoted) <= 40, quoted
 
 
 def test_collisions_split_into_robots_and_walls_or_boxes_in_every_run():

@@ -562,9 +562,15 @@ def test_observed_visits_add_up_to_the_runs() -> None:
     assert seen.q.shape == (4, *seen.obstacle.shape, 2, 4)
 
 
-def test_one_watched_pass_sees_the_same_set_on_either_engine() -> None:
+@pytest.mark.parametrize("trace_rounds", [None, 97])
+def test_one_watched_pass_sees_the_same_set_on_either_engine(monkeypatch, trace_rounds) -> None:
+    """Also when the kernel's set takes many calls, each sampling up to ``TRACE_ROUNDS``
+    rounds (97: calls that end mid-run): every round is counted once."""
+    from swarm_forage.experiments import observe
     from swarm_forage.experiments.observe import Watch
 
+    if trace_rounds:
+        monkeypatch.setattr(observe, "TRACE_ROUNDS", trace_rounds)
     scenario = ForagingScenario(policy="boltzmann", runs=3, steps_per_run=600)
     seen, tables, logs = {}, {}, {}
     for engine in ("kernel", "mesa"):

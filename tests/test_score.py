@@ -168,6 +168,18 @@ def test_holm_keeps_each_p_value_between_itself_and_1_and_the_order(p_values):
             assert adjusted[i] <= adjusted[j]
 
 
+def test_a_lead_holds_when_its_worst_adjusted_p_is_below_alpha_not_at_it(monkeypatch):
+    from swarm_forage.experiments import score as scoring
+
+    many = np.arange(5.0)
+    for p, held in ((0.025, True), (0.05, False)):  # Holm over one comparison: p itself
+        monkeypatch.setattr(scoring, "one_sided_p", lambda leader, other, most, p=p: p)
+        assert lead_holds(many, [many], most=True, alpha=0.05) == (held, p)
+    monkeypatch.setattr(scoring, "one_sided_p", lambda leader, other, most: 0.02)
+    assert lead_holds(many, [many, many], most=True, alpha=0.05) == (True, 0.04)  # 2 x 0.02
+    assert lead_holds(many, [many, many], most=True, alpha=0.04) == (False, 0.04)
+
+
 def test_a_lead_needs_two_runs_on_each_side():
     """One run is no evidence: however far ahead it is, it holds no lead, and a rival with a
     single run cannot be beaten either."""

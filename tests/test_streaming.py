@@ -259,6 +259,12 @@ def test_sets_too_large_to_hold_on_several_workers_are_refused(tmp_path, capsys,
     monkeypatch.setattr(rep, "_available_memory", lambda: 50_000_000)
     args = ["reproduce", "--runs", "100000", "--policies", "greedy", "--sets", "2"]
     one_line_error(capsys, [*args, "--workers", "2", "--out", str(tmp_path)], "--workers 1")
+    # one worker streams each set into the store: no set is held whole, nothing to refuse
+    sets = [SetTask({"policy": "greedy", "runs": 100_000}, k, k) for k in (1, 2)]
+    rep._check_size(tmp_path, sets, workers=1)
+    with pytest.raises(UsageError, match="on 2 workers would hold about"):
+        rep._check_size(tmp_path, sets, workers=2)
+    rep._check_size(tmp_path, sets[:1], workers=2)  # one set: run here, streamed as well
 
 
 def test_the_memory_available_is_counted_in_bytes_from_meminfo_or_the_free_pages(monkeypatch):

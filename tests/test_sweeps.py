@@ -887,6 +887,53 @@ def test_run_tasks_reports_each_finished_item_and_yields_it_with_its_result():
         assert ticks == [1] * len(items)
 
 
+def test_a_planned_task_is_a_value_whose_fields_cannot_be_reassigned():
+    """A task's key is computed from its seed, engine and parameters when it is planned: none
+    of them may change afterwards (a task given to a worker is the task the key names)."""
+    import dataclasses
+
+    planned = parse_spec({"sweep": {"seeds": 1}}).plan()[0]
+    for name, value in (("seed", 1), ("engine", "mesa")):
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            setattr(planned.task, name, value)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        planned.key = "another"
+
+
+def test_run_tasks_keeps_two_items_a_worker_in_flight_started_in_order(monkeypatch):
+    """protocol.run_tasks with a pool: items go to it in the order given, and it holds two a
+    worker (one running, one queued), never more, so that no worker waits and an interrupted
+    batch has covered the first items. (A pool of this process stands in for the processes.)"""
+    from concurrent.futures import Future
+
+    from swarm_forage.experiments import protocol
+
+    submitted: list[int] = []
+
+    class Pool:
+        def __init__(self, workers, **options):
+            pass
+
+        def submit(self, fn, item):
+            submitted.append(item)
+            future = Future()
+            future.set_result(fn(item))
+            return future
+
+        def shutdown(self, wait, cancel_futures):
+            pass
+
+    monkeypatch.setattr(protocol, "ProcessPoolExecutor", Pool)
+    for workers in (2, 3):
+        submitted.clear()
+        items, ticks, in_flight, done = list(range(11)), [], [], []
+        for item, result in protocol.run_tasks(items, lambda k: k * k, workers, ticks.append):
+            in_flight.append(len(submitted) - len(done))
+            done.append((item, result))
+        assert submitted == items and sorted(done) == [(k, k * k) for k in items]
+        assert max(in_flight) == 2 * workers and ticks == [1] * len(items)
+
+
 def test_a_tasks_rows_are_one_table_indexed_from_0(monkeypatch):
     """protocol.run_task: a set's per-run rows, its chunks joined into one table numbered 0 to
     n - 1 (as pandas would number it), in run order."""
@@ -982,6 +1029,23 @@ def test_a_store_keeps_the_time_it_was_made_through_every_claim(tmp_path, monkey
     store.claim(meta)
     store.claim({**meta, "sweep_hash": "cd" * 20}, force=True)
     assert store.meta()["created"] == "2026-01-01T00:00:00.000+00:00"
+    store.close()
+
+
+@pytest.mark.parametrize(("first", "then"), [("ab" * 20, "cd" * 20), ("cd" * 20, "ab" * 20)])
+def test_a_store_of_one_sweep_file_refuses_anothers_unless_forced(tmp_path, first, then):
+    """Store.claim: a folder holding one sweep file's results refuses another file's, whichever
+    the two hashes are, before writing anything; with force it takes it."""
+    from swarm_forage.experiments.store import Store, StoreError
+
+    meta = {"sweep_hash": first, "name": "tiny", "engine": "kernel"}
+    store = Store(tmp_path)
+    store.claim(meta)
+    with pytest.raises(StoreError, match=f"different sweep file .*this file has {then[:12]}"):
+        store.claim({**meta, "sweep_hash": then})
+    assert store.meta()["sweep_hash"] == first
+    store.claim({**meta, "sweep_hash": then}, force=True)
+    assert store.meta()["sweep_hash"] == then
     store.close()
 
 
