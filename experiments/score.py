@@ -483,9 +483,10 @@ def table_reading() -> dict[str, str]:
 def verdict_lines(
     runs: pd.DataFrame, reading: dict[str, str] | None = None, reference: pd.DataFrame | None = None
 ) -> list[str]:
-    """The verdict under a reproduce's Table I: ``forage score`` of ``runs`` (one world) against
-    the paper's table, for the table's own ``reading`` of each column (reference column ->
-    metric), then for the best reading where that differs, each with its line on random search.
+    """The verdict under a reproduce's Table I: ``forage score`` of ``runs`` (one world; of
+    several, the world ranked first) against the paper's table, for the table's own ``reading``
+    of each column (reference column -> metric), then for the best reading where that differs,
+    each with its line on random search.
     Results without every policy the paper ranks get one line saying they are not scored.
     ``reading``: Table I's own (``table_reading``) unless given; ``reference``: the paper's
     table unless given."""

@@ -51,6 +51,7 @@ def spawn():
 
 
 def sign(x):
+    "-1 below 0, else 1: a docstring, no line that runs"
     if x < 0:
         return -1
     return 1
@@ -267,3 +268,13 @@ def test_a_survivor_is_rechecked_through_the_packages_links_and_counted_as_the_s
     # mutants, killed (c, and a by the suite), survived (b), annotations (d), other, %, suite
     assert row.split()[1:] == ["4", "2", "1", "1", "0", "67%", "1"]
     assert report.count("survived: ") == 1
+
+
+def test_the_gaps_are_the_branches_no_test_takes_and_the_functions_none_runs(recorded) -> None:
+    """mutation.py gaps: ``sign``'s ``return -1`` is never reached, though ``sign`` runs;
+    ``table`` and ``unused`` are never run; every other statement is."""
+    work, record = recorded
+    tool = load_tool(work)
+    lines, unseen = tool.untaken("swarm_forage/mini.py", record)
+    assert lines == [line_of("        return -1")]
+    assert sorted(unseen) == ["table", "unused"]

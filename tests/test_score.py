@@ -613,6 +613,26 @@ def test_the_verdict_shows_the_best_reading_only_where_it_is_not_the_tables_own(
     assert [line for line in lines if line.startswith("best reading")] != []
 
 
+def test_the_verdict_of_results_of_several_worlds_is_the_best_ranked_worlds(reference):
+    """verdict_lines over runs of two worlds (here alpha 0.1 and 0.5, the second's findings
+    reversed): the verdict is that of the world ranked first under the table's own reading."""
+    from swarm_forage.experiments.score import verdict_lines
+
+    good = runs_frame(alpha=0.1)
+    bad = runs_frame(alpha=0.5)
+    bad["pucks_home"] = -bad["pucks_home"]
+    runs = pd.concat([bad, good], ignore_index=True)
+    own = {"pucks_home": "pucks_home", "collisions": "collisions"}
+    table = score(runs, reference)
+    assert table.iloc[0]["findings_held"] > table.iloc[1]["findings_held"]
+    best = table.iloc[0]
+    (line, *_) = verdict_lines(runs, own, reference)
+    assert line.startswith(
+        f"verdict (forage score), exploration read as -: {best['findings_held']}/"
+    )
+    assert f"median |log(ours / paper)| {best['log_ratio_median']:.2f}" in line
+
+
 def test_the_verdict_is_the_score_of_the_tables_own_reading_then_the_best(reference):
     from swarm_forage.experiments.score import verdict_lines
 

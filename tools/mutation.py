@@ -9,6 +9,9 @@
                                          the session's mutants (every package) alike
     python mutation.py report            kill rate per package, and each survivor's diff
     python mutation.py digest            names the list of all mutants (cosmic-ray init's input)
+    python mutation.py gaps              what no test of a module's group runs, from the
+                                         baseline's record: its branches never taken, and the
+                                         functions never seen run as Python
 
 A mutant runs only the tests mapped to its module, with the environment its group names: the
 compiled rulebook's groups run with NUMBA_DISABLE_JIT=1 (a mutant costs a test run, not a
@@ -465,6 +468,48 @@ def baseline() -> int:
     return 0
 
 
+def untaken(name: str, record: dict) -> tuple[list[int], list[str]]:
+    """What of ``name`` (its pristine copy) the record's tests never run: the statements, by
+    line, of functions they do run (branches never taken), and the functions no test was seen
+    to run as Python (compiled, run in another process, or not run at all). A mutant of either
+    survives for want of a test, unless the first kind's line is held by a test elsewhere."""
+    tree = ast.parse((HERE / "pristine" / name).read_text(encoding="utf-8"))
+    ran = {int(k) for k in record["lines"].get(name, {})} | set(record["import"].get(name, []))
+    lines, unseen = set(), []
+    for function in ast.walk(tree):
+        if not isinstance(function, ast.FunctionDef | ast.AsyncFunctionDef):
+            continue
+        if not ran & set(range(function.body[0].lineno, function.end_lineno + 1)):
+            unseen.append(function.name)
+            continue
+        for stmt in ast.walk(function):
+            if not isinstance(stmt, ast.stmt) or stmt is function:
+                continue
+            if isinstance(stmt, ast.Expr) and isinstance(stmt.value, ast.Constant):
+                continue  # a docstring: compiled to nothing, never a line run
+            if _locate(tree, stmt.lineno)[1][-1:] != [function]:
+                continue  # a nested function's, judged as its own
+            if not ran & set(_header(stmt)):
+                lines.add(stmt.lineno)
+    return sorted(lines), unseen
+
+
+def gaps() -> int:
+    """Print, per module, what ``untaken`` finds in the record of its group's baseline."""
+    pristine = json.loads(PRISTINE.read_text())
+    for name in sorted(pristine):
+        record = HERE / f"covers-{group_of(name)['name']}.json"
+        if not record.exists():
+            continue
+        lines, unseen = untaken(name, json.loads(record.read_text()))
+        text = (HERE / "pristine" / name).read_text(encoding="utf-8").splitlines()
+        for line in lines:
+            print(f"{name}:{line}: {text[line - 1].strip()}")
+        if unseen:
+            print(f"{name}: not seen run as Python: {', '.join(unseen)}")
+    return 0
+
+
 def digest() -> int:
     """Print what names the list of every mutant: the mutated paths and the sources."""
     h = hashlib.sha1(repr(tomllib.loads(CONFIG.read_text())["cosmic-ray"]).encode())
@@ -551,4 +596,6 @@ if __name__ == "__main__":
         sys.exit(sample(int(args[0]), int(args[1])))
     if command == "report":
         sys.exit(report())
-    sys.exit(f"error: unknown command {command!r} (test, baseline, sample, report)")
+    if command == "gaps":
+        sys.exit(gaps())
+    sys.exit(f"error: unknown command {command!r} (test, baseline, sample, report, gaps)")
