@@ -625,6 +625,7 @@ def test_metrics_in_the_sweep_file_choose_the_exported_metrics(tmp_path):
         ("[fixed]\nalpha = [0.1]\n", "[fixed] alpha must be a single value, not [0.1]"),
         ("[vary]\nalpha = 0.1\n", "[vary] alpha must be a list or a range"),
         ("[vary]\nalpha = [0.1, 0.1]\n", "[vary] alpha lists a value twice"),
+        ('[sweep]\nplugins = ["no_such_plugin_here"]\n', "[sweep] plugin no_such_plugin_here"),
     ],
 )
 def test_a_bad_sweep_file_is_one_clear_line_and_exit_2(tmp_path, capsys, text, words):
@@ -1165,3 +1166,47 @@ def test_an_export_into_a_pipe_closed_early_ends_quietly(tmp_path):
     proc.stdout.close()  # before it writes: its first write finds no reader
     err = proc.stderr.read().decode()
     assert proc.wait(timeout=120) == 0 and err == ""
+
+
+def test_an_export_of_a_store_without_runs_is_its_header_alone(tmp_path):
+    """A folder whose sweep stored nothing yet (stopped before its first task) exports the
+    columns it would have, per run and per set, and no row."""
+    from swarm_forage.experiments.store import Store
+
+    store = Store(tmp_path)
+    store.claim({"sweep_hash": "ab" * 20, "name": "tiny", "engine": "kernel"})
+    store.close()
+    for per in ("run", "set"):
+        frame = export_frame(tmp_path, per=per)
+        assert frame.empty and {"policy", "engine"} <= set(frame.columns), per
+    assert "sets" in export_frame(tmp_path, per="set").columns
+
+
+def test_a_store_that_cannot_be_opened_is_one_refusal_naming_it(tmp_path):
+    from swarm_forage.experiments.store import Store, StoreError
+
+    (tmp_path / "sweep.sqlite").mkdir()  # a folder where the database goes
+    with pytest.raises(StoreError, match=f"^cannot open {tmp_path / 'sweep.sqlite'}: "):
+        Store(tmp_path)
+
+
+def test_a_scheduler_without_dask_installed_is_one_line_saying_what_to_install(monkeypatch):
+    import types
+
+    from swarm_forage.errors import UsageError
+
+    # not installed, or one without its Client (an old or broken install)
+    for stand_in in (None, types.ModuleType("distributed")):
+        monkeypatch.setitem(sys.modules, "distributed", stand_in)
+        with pytest.raises(UsageError, match=r"--scheduler needs dask\.distributed: pip install"):
+            sweeps.connect("tcp://127.0.0.1:8786")
+
+
+def test_a_sweep_files_digest_holds_its_plugins_and_only_toml_values_are_written():
+    import dataclasses
+
+    spec = parse_spec({"sweep": {"seeds": 1}})
+    mine, theirs = (dataclasses.replace(spec, plugins=(p,)) for p in ("mine.py", "theirs.py"))
+    assert len({spec.digest, mine.digest, theirs.digest}) == 3  # the plugins are part of it
+    with pytest.raises(TypeError, match="has no TOML form"):
+        dataclasses.replace(spec, fixed={"alpha": object()}).to_toml()

@@ -487,6 +487,8 @@ def untaken(name: str, record: dict) -> tuple[list[int], list[str]]:
                 continue
             if isinstance(stmt, ast.Expr) and isinstance(stmt.value, ast.Constant):
                 continue  # a docstring: compiled to nothing, never a line run
+            if isinstance(stmt, ast.Nonlocal | ast.Global):
+                continue  # a declaration, likewise
             if _locate(tree, stmt.lineno)[1][-1:] != [function]:
                 continue  # a nested function's, judged as its own
             if not ran & set(_header(stmt)):
