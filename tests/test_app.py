@@ -836,6 +836,15 @@ def test_a_runs_series_keeps_every_step_of_a_run_however_long() -> None:
     assert series.steps.tolist() == [0]
 
 
+def test_a_stopped_model_steps_no_more() -> None:
+    model = AppModel(SMALL)
+    model.step()
+    model.stop()
+    model.step()
+    assert model.run_step == 1 and not model.running
+    assert model.series.steps.tolist() == [0, 1]  # nor records a step it did not take
+
+
 def test_settings_validation() -> None:
     assert problem(SMALL) is None
     assert problem({**SMALL, "n0": 20}) == "n0 = 20 must lie in [n_min, n_max] = [2, 15]"
@@ -974,44 +983,6 @@ def test_the_card_lists_the_runs_last_events_each_once_oldest_first(
         seen = max(seen, len(mine))
     assert seen > 0  # events were listed
     assert ahead or seen == LAST_EVENTS  # in the set's first runs, the list fills up
-
-
-def test_forage_app_serves_this_app_with_solara_offline_and_stops_quietly(monkeypatch):
-    """``forage app``: ``solara run`` of this package's app on the port and host asked, in
-    production, opening no browser and asking nothing of the internet, with the server's
-    settings as defaults that the user's environment overrides; Ctrl-C ends it with 0."""
-    import sys
-
-    import swarm_forage.visualization as served
-    from swarm_forage.cli import main
-
-    calls = []
-
-    def call(command, env):
-        calls.append((command, env))
-        return 3
-
-    monkeypatch.setattr(served.subprocess, "call", call)
-    monkeypatch.setenv("SOLARA_KERNEL_CULL_TIMEOUT", "5s")
-    monkeypatch.delenv("MALLOC_ARENA_MAX", raising=False)
-    assert main(["app", "--port", "8800", "--host", "0.0.0.0"]) == 3  # the server's own code
-    ((command, env),) = calls
-    assert command[:5] == [sys.executable, "-m", "solara", "run", str(served.APP)]
-    assert served.APP.name == "app.py" and served.APP.is_file()
-    flags = command[5:]
-    assert (
-        flags[flags.index("--port") + 1] == "8800" and flags[flags.index("--host") + 1] == "0.0.0.0"
-    )
-    assert {"--production", "--no-open", "--no-check-version"} <= set(flags)
-    assert env["SOLARA_KERNEL_CULL_TIMEOUT"] == "5s"  # the user's setting wins
-    assert env["MALLOC_ARENA_MAX"] == served.SERVER_ENV["MALLOC_ARENA_MAX"]
-    assert env["PATH"] == served.os.environ["PATH"]
-
-    def interrupted(command, env):
-        raise KeyboardInterrupt
-
-    monkeypatch.setattr(served.subprocess, "call", interrupted)
-    assert main(["app"]) == 0
 
 
 def test_a_policys_reading_is_a_choice_of_its_declared_readings_and_reaches_the_model(

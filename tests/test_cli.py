@@ -17,6 +17,7 @@ from swarm_forage.experiments.protocol import set_seeds
 from swarm_forage.experiments.sweepspec import load_spec
 from swarm_forage.experiments.tables import run_columns
 from swarm_forage.model.declarations import DEFAULT_ROOT_SEED
+from tests.test_sweeps import one_line_error
 
 FORAGE = [sys.executable, "-m", "swarm_forage.cli"]
 
@@ -499,3 +500,53 @@ def test_reproduce_asks_for_disk_room_for_its_results_twice(tmp_path, monkeypatc
         else:
             with pytest.raises(UsageError, match="would take about"):
                 rep._check_size(tmp_path, tasks, 1)
+
+
+def test_forage_app_serves_this_app_with_solara_offline_and_stops_quietly(monkeypatch):
+    """``forage app``: ``solara run`` of this package's app on the port and host asked, in
+    production, opening no browser and asking nothing of the internet, with the server's
+    settings as defaults that the user's environment overrides; Ctrl-C ends it with 0."""
+    import swarm_forage.visualization as served
+
+    calls = []
+
+    def call(command, env):
+        calls.append((command, env))
+        return 3
+
+    monkeypatch.setattr(served.subprocess, "call", call)
+    monkeypatch.setenv("SOLARA_KERNEL_CULL_TIMEOUT", "5s")
+    monkeypatch.delenv("MALLOC_ARENA_MAX", raising=False)
+    assert main(["app", "--port", "8800", "--host", "0.0.0.0"]) == 3  # the server's own code
+    ((command, env),) = calls
+    assert command[:5] == [sys.executable, "-m", "solara", "run", str(served.APP)]
+    assert served.APP.name == "app.py" and served.APP.is_file()
+    flags = command[5:]
+    assert (
+        flags[flags.index("--port") + 1] == "8800" and flags[flags.index("--host") + 1] == "0.0.0.0"
+    )
+    assert {"--production", "--no-open", "--no-check-version"} <= set(flags)
+    assert env["SOLARA_KERNEL_CULL_TIMEOUT"] == "5s"  # the user's setting wins
+    assert env["MALLOC_ARENA_MAX"] == served.SERVER_ENV["MALLOC_ARENA_MAX"]
+    assert env["PATH"] == served.os.environ["PATH"]
+
+    def interrupted(command, env):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(served.subprocess, "call", interrupted)
+    assert main(["app"]) == 0
+
+
+def test_a_map_file_that_is_not_utf8_is_one_line_naming_it(tmp_path, capsys):
+    latin = tmp_path / "latin.txt"
+    latin.write_bytes("P..é\n.RH.\n".encode("latin-1"))
+    args = ["run", "--map", str(latin), "--runs", "1", "--out", str(tmp_path / "out")]
+    one_line_error(capsys, args, f"map {str(latin)!r} cannot be read")
+
+
+def test_results_go_to_results_and_the_command_in_the_current_folder_by_default(
+    tmp_path, monkeypatch, capsys
+):
+    monkeypatch.chdir(tmp_path)
+    assert main(["run", "--runs", "2", "--steps", "60"]) == 0
+    assert len(pd.read_csv(tmp_path / "results" / "run" / "runs.csv")) == 2

@@ -611,6 +611,19 @@ def test_the_runs_computed_to_reach_the_recorded_one_are_not_drawn(engine, monke
     assert panel.driver.runs_done == 2 and drawn == []
 
 
+@pytest.mark.parametrize("engine", ["kernel", "mesa"])
+def test_a_panel_whose_run_has_ended_shows_its_last_frame_while_others_go_on(engine) -> None:
+    plan = Plan(TINY, seed=1, runs=(1,), every=50, engine=engine, cell=4)
+    panel = Panel(plan.scenarios()[0], plan.seed, plan)
+    panel.skip_to(1, lambda n: None)
+    shown = [panel.next_frame()]
+    while not panel.done:
+        shown.append(panel.next_frame())
+    for _ in range(2):  # the longer run beside it goes on: this one holds its end
+        assert np.array_equal(panel.next_frame(), shown[-1])
+    assert panel.driver.runs_done == 1
+
+
 def test_the_table_figure_draws_a_policy_of_one_set_and_keeps_every_panel_on_the_page(
     tmp_path, saved_figures
 ) -> None:
