@@ -227,7 +227,14 @@ def pytest_fixture_setup(fixturedef, request):
 
 def _save_record() -> None:
     """Write, per source line, the tests that run it: {"import": {file: [line]}, "lines": {file:
-    {line: [test]}}, "spawns": [test]}; a fixture's lines go to every test that uses it."""
+    {line: [test]}}, "spawns": [test]}; a fixture's lines go to every test that uses it.
+
+    The recording stops first: a thread a test left running (the app's play loop) would
+    otherwise still add lines while the record is read."""
+    tool = sys.monitoring.COVERAGE_ID  # and before the interpreter's shutdown
+    sys.monitoring.set_events(tool, 0)
+    sys.monitoring.register_callback(tool, sys.monitoring.events.LINE, None)
+    sys.monitoring.free_tool_id(tool)
     users: dict[str, set] = {}
     for test, seen in _record["tests"].items():
         for key in _record["fixtures"]:
@@ -250,10 +257,6 @@ def _save_record() -> None:
         "spawns": sorted(_record["spawns"]),
     }
     Path(RECORDING).write_text(json.dumps(out))
-    tool = sys.monitoring.COVERAGE_ID  # recorded: stop before the interpreter's shutdown
-    sys.monitoring.set_events(tool, 0)
-    sys.monitoring.register_callback(tool, sys.monitoring.events.LINE, None)
-    sys.monitoring.free_tool_id(tool)
 
 
 def _test_files(group: dict) -> list[Path]:
