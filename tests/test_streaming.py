@@ -129,17 +129,22 @@ def test_forage_run_prints_the_ends_of_a_long_set_and_writes_every_run(
     assert pd.read_csv(out / "runs.csv")["run"].tolist() == list(range(1, 31))
 
 
-def test_ctrl_c_keeps_the_finished_runs_under_a_name_that_is_not_complete(
-    tmp_path, capsys, monkeypatch
-):
+def ctrl_c_after(monkeypatch, chunks: int) -> None:
+    """``forage run`` interrupted (Ctrl-C) once ``chunks`` chunks of 5 runs are in."""
     import swarm_forage.experiments.runner as runner
 
     def interrupted(watch):
-        yield from itertools_islice(watch.chunks(), 2)
+        yield from itertools_islice(watch.chunks(), chunks)
         raise KeyboardInterrupt
 
     monkeypatch.setattr(kernel, "CHUNK_RUNS", 5)
     monkeypatch.setattr(runner, "watch_chunks", interrupted)
+
+
+def test_ctrl_c_keeps_the_finished_runs_under_a_name_that_is_not_complete(
+    tmp_path, capsys, monkeypatch
+):
+    ctrl_c_after(monkeypatch, 2)
     out = tmp_path / "run"
     assert main(["run", "--runs", "40", "--steps", "50", "--out", str(out)]) == 130
     assert "the 10 finished runs are in" in capsys.readouterr().err
@@ -151,14 +156,7 @@ def test_ctrl_c_keeps_the_finished_runs_under_a_name_that_is_not_complete(
 
 
 def test_ctrl_c_keeps_the_event_log_so_far_beside_the_finished_runs(tmp_path, capsys, monkeypatch):
-    import swarm_forage.experiments.runner as runner
-
-    def interrupted(watch):
-        yield from itertools_islice(watch.chunks(), 1)
-        raise KeyboardInterrupt
-
-    monkeypatch.setattr(kernel, "CHUNK_RUNS", 5)
-    monkeypatch.setattr(runner, "watch_chunks", interrupted)
+    ctrl_c_after(monkeypatch, 1)
     out = tmp_path / "run"
     args = ["run", "--runs", "40", "--steps", "50", "--events", "--out", str(out)]
     assert main(args) == 130
