@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from swarm_forage.model.drivers import ENGINES
+from swarm_forage.visualization import DEFAULT_HOST, DEFAULT_PORT
 
 EXIT_USAGE = 2
 
@@ -346,8 +347,8 @@ def build_parser() -> argparse.ArgumentParser:
     sc.set_defaults(func=cmd_score)
 
     app = sub.add_parser("app", help="serve the Solara app")
-    app.add_argument("--port", type=int, default=8765)
-    app.add_argument("--host", default="localhost")
+    app.add_argument("--port", type=int, default=DEFAULT_PORT)
+    app.add_argument("--host", default=DEFAULT_HOST)
     app.set_defaults(func=cmd_app)
     return parser
 

@@ -479,7 +479,8 @@ def test_each_page_builds_its_own_model() -> None:
 def _new_models(known: set[int]) -> list[weakref.ref]:
     """Weak references to the app models alive now that ``known`` (ids) did not hold. Counting
     only these keeps a test to its own pages: an earlier test's page, on the same pytest
-    worker, may be freed meanwhile (``live_models`` counts every model in the process)."""
+    worker, may be freed meanwhile (the server's count in its log is of every model in the
+    process)."""
     gc.collect()
     return [
         weakref.ref(o) for o in gc.get_objects() if isinstance(o, AppModel) and id(o) not in known

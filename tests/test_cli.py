@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -535,6 +536,21 @@ def test_forage_app_serves_this_app_with_solara_offline_and_stops_quietly(monkey
 
     monkeypatch.setattr(served.subprocess, "call", interrupted)
     assert main(["app"]) == 0
+    # by default, where the README's synopsis says (``forage app [--port 8765]``), locally
+    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    port = re.search(r"forage app \[--port (\d+)\]", readme).group(1)
+    for command in (served.server_command(), main_command(monkeypatch, served, [])):
+        flags = command[5:]
+        assert flags[flags.index("--port") + 1] == port
+        assert flags[flags.index("--host") + 1] == "localhost"
+
+
+def main_command(monkeypatch, served, args: list[str]) -> list[str]:
+    """The command line ``forage app ARGS`` would run."""
+    calls = []
+    monkeypatch.setattr(served.subprocess, "call", lambda command, env: calls.append(command))
+    main(["app", *args])
+    return calls[0]
 
 
 def test_a_map_file_that_is_not_utf8_is_one_line_naming_it(tmp_path, capsys):

@@ -639,3 +639,16 @@ def test_the_envs_run_number_counts_the_runs_of_the_set_from_1():
                     env.step(None if done else 0)
         env.reset(seed=4)
         assert [*seen, env.run] == [1, 2, 3, 1], env
+
+
+def test_the_repulsion_info_is_an_action_or_minus_1_also_for_a_carrier_it_spares():
+    """``repulsion`` in an agent's info: the action imposed, or -1 (the docstring's table),
+    also where ``repulsion_scope="searching"`` spares a robot that carries a puck."""
+    env = foraging_v0.env(repulsion_scope="searching", robots=6, steps_per_run=200)
+    env.reset(seed=3)
+    env.unwrapped.task.sim.swarm.carrying[:] = 1  # every robot carries: repulsion spares them
+    seen = []
+    for _ in range(12):
+        env.step(0)
+        seen.append(env.infos[env.agent_selection]["repulsion"])
+    assert seen == [-1] * 12

@@ -288,12 +288,19 @@ def test_repulsion_reach_is_repulsion_mm_over_cell_mm_squared():
 
 
 def test_repulsion_only_while_searching_spares_carrying_robots_only():
+    """... and repulsion's answer for a robot it spares is -1, "no action imposed", as for one
+    with no robot near (what the environments' ``repulsion`` info says)."""
+    # its Python body over the compiled rules it calls: typing it for the whole Sim from
+    # Python would take most of a minute (the drivers compile it inlined, once)
+    repulsion = getattr(rules.repulsion, "py_func", rules.repulsion)
     for scope, expected in (("all", (SOUTH, SOUTH)), ("searching", (SOUTH, NORTH))):
         b = Bench(robots=2, repulsion_scope=scope)
         b.place(1, 5, 7)
         actions = []
         for g in (0, 1):
             b.place(0, 5, 5, g=g)
+            imposed = repulsion(b.sim, 0, np.random.default_rng(0))
+            assert imposed == (SOUTH if expected[g] == SOUTH else -1), (scope, g)
             b.prefer(0, NORTH)
             actions.append(b.step().a)
         assert tuple(actions) == expected, scope

@@ -842,17 +842,18 @@ def test_learning_curves_average_consecutive_runs_into_at_most_the_points_asked(
     from swarm_forage.experiments.store import Store
 
     out = tmp_path / "out"
-    five = TINY.replace("runs = 2", "runs = 5").replace("seeds = [3, 4]", "seeds = [3]")
-    assert main(["sweep", str(write(tmp_path, five)), "--out", str(out), "--workers", "1"]) == 0
+    seven = TINY.replace("runs = 2", "runs = 7").replace("seeds = [3, 4]", "seeds = [3]")
+    assert main(["sweep", str(write(tmp_path, seven)), "--out", str(out), "--workers", "1"]) == 0
     store = Store(out)
     runs = store.runs()
-    for points, width in ((2, 3), (3, 2), (5, 1), (50, 1)):  # 5 runs: ceil(5 / points) a point
+    # 7 runs: ceil(7 / points) a point
+    for points, width in ((2, 4), (3, 3), (4, 2), (5, 2), (7, 1), (50, 1)):
         curves = store.run_means(["pucks_home"], points=points)
         for policy, curve in curves.groupby("policy", sort=False):
             mine = runs[runs["policy"] == policy].sort_values("run")
             block = (mine["run"] - 1) // width
             expected = mine.groupby(block)[["run", "pucks_home"]].mean()
-            assert len(curve) == -(-5 // width) <= points
+            assert len(curve) == -(-7 // width) <= points
             assert curve["run"].tolist() == expected["run"].tolist(), (points, policy)
             assert curve["pucks_home"].tolist() == pytest.approx(expected["pucks_home"].tolist())
 

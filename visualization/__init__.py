@@ -8,6 +8,8 @@ import sys
 from pathlib import Path
 
 APP = Path(__file__).resolve().parent / "app.py"
+DEFAULT_PORT = 8765  # where ``forage app`` serves it (README: ``forage app [--port 8765]``)
+DEFAULT_HOST = "localhost"
 
 #: Solara settings. Offline: the JS/CSS come from the solara-assets package (installed into the
 #: environment's share/solara/cdn, Solara's asset cache) and no telemetry is sent; with
@@ -24,7 +26,7 @@ SERVER_ENV = {
 }
 
 
-def server_command(port: int = 8765, host: str = "localhost") -> list[str]:
+def server_command(port: int = DEFAULT_PORT, host: str = DEFAULT_HOST) -> list[str]:
     """The ``solara run`` command line that serves the app."""
     return [
         sys.executable,
@@ -47,7 +49,7 @@ def server_env() -> dict[str, str]:
     return {**SERVER_ENV, **os.environ}
 
 
-def launch(port: int = 8765, host: str = "localhost") -> int:
+def launch(port: int = DEFAULT_PORT, host: str = DEFAULT_HOST) -> int:
     """Serve the app with ``solara run`` until interrupted; returns its exit code."""
     try:
         return subprocess.call(server_command(port, host), env=server_env())

@@ -194,8 +194,3 @@ def _gone(policy: str) -> None:
     with _COUNT:
         _LIVE[0] -= 1
         log.info("model freed (%s); %d on this server", policy, _LIVE[0])
-
-
-def live_models() -> int:
-    """How many app models this process holds (closed tabs' models are freed)."""
-    return _LIVE[0]
