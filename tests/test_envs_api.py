@@ -357,11 +357,17 @@ def test_policy_agents_refuse_what_is_not_theirs():
             agent.play(env)
 
 
-def test_a_policy_agent_keeps_tables_given_before_its_first_set_and_starts_the_next_afresh():
+@pytest.mark.parametrize("sets_before", [0, 2])
+def test_a_policy_agent_keeps_tables_given_before_its_first_set_and_starts_the_next_afresh(
+    sets_before,
+):
     """PolicyAgent: its tables (``q``, ``table``, ``memory``) start as its policy starts a set,
     and again at each new set (a seeded reset); values put in them before its first play are
-    kept (a warm start), not wiped by the first set."""
+    kept (a warm start), not wiped by the first set, whatever sets the environment played
+    before the agent was made."""
     env = foraging_v0.env(steps_per_run=30)
+    for seed in range(sets_before):
+        env.reset(seed=10 + seed)
     agents = {a: PolicyAgent("greedy", env, a) for a in env.possible_agents}
     for agent in agents.values():
         agent.q[:] = 5.0

@@ -155,6 +155,7 @@ def test_versus_puts_two_policies_side_by_side() -> None:
         (["--runs", "1", "-o", "v.avi"], "cannot tell the video format"),
         (["--runs", "1,2", "-o", "v.mp4", "--side-by-side", "--versus", "greedy"], "choose one"),
         (["--runs", "1", "-o", "v.mp4", "--side-by-side"], "2 to 4 runs"),
+        (["--runs", "1,2,3,4,5", "-o", "v.mp4", "--side-by-side"], "2 to 4 runs"),
         (["--runs", "one", "-o", "v.mp4"], "is not a list of run numbers"),
         (["--runs", "1", "-o", "v.mp4", "--every", "0"], "--every 0 must be at least 1"),
         (["--runs", "1", "-o", "v.mp4", "--robot", "3", "--overlay", "max-q-0"], "robots 0 to 2"),
@@ -172,6 +173,14 @@ def test_bad_record_arguments_get_one_line_and_exit_2(
     assert len(lines) == 1 and lines[0].startswith("forage record: error:"), lines
     assert message in lines[0]
     assert list(tmp_path.iterdir()) == []  # nothing written
+
+
+def test_two_to_four_runs_may_be_recorded_side_by_side() -> None:
+    from swarm_forage.visualization.record import check_plan
+
+    for runs in ((1, 2), (1, 2, 3, 4)):
+        plan = Plan({**TINY, "runs": 4}, seed=1, runs=runs, layout="side-by-side")
+        assert len(check_plan(plan)) == 1
 
 
 def test_a_video_named_by_a_folder_is_refused_and_the_folder_kept(tmp_path: Path, capsys) -> None:
