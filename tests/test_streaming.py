@@ -435,15 +435,17 @@ def test_a_reproduce_over_one_with_other_arguments_starts_afresh_whichever_they_
         assert len(runs) == 2 * int(sets) and set(runs["engine"]) == {engine}, k
 
 
-def test_reproduce_refuses_a_sweeps_folder_and_leaves_it_alone(tmp_path, capsys):
+@pytest.mark.parametrize("name", ["tiny", "alpha"])  # a name after reproduce's, one before
+def test_reproduce_refuses_a_sweeps_folder_and_leaves_it_alone(tmp_path, capsys, name):
     from tests.test_sweeps import TINY, write
 
     out = tmp_path / "out"
-    assert main(["sweep", str(write(tmp_path, TINY)), "--out", str(out), "--workers", "1"]) == 0
+    text = TINY.replace('name = "tiny"', f'name = "{name}"')
+    assert main(["sweep", str(write(tmp_path, text)), "--out", str(out), "--workers", "1"]) == 0
     before = (out / "sweep.sqlite").read_bytes()
     capsys.readouterr()
     one_line_error(
-        capsys, ["reproduce", "--quick", "--out", str(out)], "holds the results of sweep"
+        capsys, ["reproduce", "--quick", "--out", str(out)], f"holds the results of sweep {name!r}"
     )
     assert (out / "sweep.sqlite").read_bytes() == before
 
