@@ -788,3 +788,19 @@ def test_a_sweep_folder_is_read_from_its_store_and_named_by_it_when_it_cannot_be
     (broken / "sweep.sqlite").write_text("not a database")
     with pytest.raises(UsageError, match=f"^cannot read {broken / 'sweep.sqlite'}: "):
         load_results(broken)
+
+
+def test_forage_scores_defaults_are_the_scorings_own():
+    """``forage score`` without --alpha or --settle scores as ``score()`` does by default."""
+    import argparse
+
+    from swarm_forage.cli import build_parser
+    from swarm_forage.experiments.score import ALPHA, SETTLE
+
+    (command,) = (
+        a.choices["score"]
+        for a in build_parser()._actions
+        if isinstance(a, argparse._SubParsersAction)
+    )
+    assert command.get_default("alpha") == ALPHA
+    assert tuple(float(v) for v in command.get_default("settle").split(",")) == SETTLE
