@@ -372,8 +372,6 @@ def test_reproduces_defaults_are_the_papers_protocol_as_the_readme_gives_it():
 def test_the_numbers_the_readmes_synopsis_gives_for_an_option_are_its_defaults():
     """Each ``[--option N]`` of the README's synopsis (``forage record ... --robot 0] [--fps
     30]``) is what the command does without the option (reproduce's preset: the test above)."""
-    import re
-
     from swarm_forage.cli import build_parser
 
     readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
