@@ -21,6 +21,7 @@ from swarm_forage.model.declarations import DEFAULT_ROOT_SEED
 from tests.test_sweeps import one_line_error
 
 FORAGE = [sys.executable, "-m", "swarm_forage.cli"]
+README = Path(__file__).resolve().parent.parent / "README.md"
 
 
 def test_run_writes_the_per_run_csv_and_provenance(tmp_path, capsys):
@@ -361,7 +362,7 @@ def test_reproduces_defaults_are_the_papers_protocol_as_the_readme_gives_it():
 
     from swarm_forage.experiments.reproduce import FULL
 
-    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    readme = README.read_text()
     found = re.search(r"forage reproduce \[--sets (\d+) --runs (\d+) --steps (\d+)\]", readme)
     assert found, "the README's synopsis of forage reproduce"
     sets, runs, steps = map(int, found.groups())
@@ -374,7 +375,7 @@ def test_the_numbers_the_readmes_synopsis_gives_for_an_option_are_its_defaults()
     30]``) is what the command does without the option (reproduce's preset: the test above)."""
     from swarm_forage.cli import build_parser
 
-    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    readme = README.read_text()
     block = readme.split("## The `forage` command", 1)[1].split("```sh", 1)[1].split("```")[0]
     subparsers = next(
         a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction)
@@ -507,17 +508,10 @@ def test_forage_app_serves_this_app_with_solara_offline_and_stops_quietly(monkey
     settings as defaults that the user's environment overrides; Ctrl-C ends it with 0."""
     import swarm_forage.visualization as served
 
-    calls = []
-
-    def call(command, env):
-        calls.append((command, env))
-        return 3
-
-    monkeypatch.setattr(served.subprocess, "call", call)
     monkeypatch.setenv("SOLARA_KERNEL_CULL_TIMEOUT", "5s")
     monkeypatch.delenv("MALLOC_ARENA_MAX", raising=False)
-    assert main(["app", "--port", "8800", "--host", "0.0.0.0"]) == 3  # the server's own code
-    ((command, env),) = calls
+    code, command, env = app_call(monkeypatch, served, ["--port", "8800", "--host", "0.0.0.0"])
+    assert code == 3  # the server's own exit code
     assert command[:5] == [sys.executable, "-m", "solara", "run", str(served.APP)]
     assert served.APP.name == "app.py" and served.APP.is_file()
     flags = command[5:]
@@ -535,20 +529,27 @@ def test_forage_app_serves_this_app_with_solara_offline_and_stops_quietly(monkey
     monkeypatch.setattr(served.subprocess, "call", interrupted)
     assert main(["app"]) == 0
     # by default, where the README's synopsis says (``forage app [--port 8765]``), locally
-    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    readme = README.read_text()
     port = re.search(r"forage app \[--port (\d+)\]", readme).group(1)
-    for command in (served.server_command(), main_command(monkeypatch, served, [])):
+    for command in (served.server_command(), app_call(monkeypatch, served, [])[1]):
         flags = command[5:]
         assert flags[flags.index("--port") + 1] == port
         assert flags[flags.index("--host") + 1] == "localhost"
 
 
-def main_command(monkeypatch, served, args: list[str]) -> list[str]:
-    """The command line ``forage app ARGS`` would run."""
+def app_call(monkeypatch, served, args: list[str]) -> tuple[int, list[str], dict]:
+    """``forage app ARGS`` with a server that exits at once with 3: the command's exit code,
+    and the command line and environment the server was started with."""
     calls = []
-    monkeypatch.setattr(served.subprocess, "call", lambda command, env: calls.append(command))
-    main(["app", *args])
-    return calls[0]
+
+    def call(command, env):
+        calls.append((command, env))
+        return 3
+
+    monkeypatch.setattr(served.subprocess, "call", call)
+    code = main(["app", *args])
+    ((command, env),) = calls
+    return code, command, env
 
 
 def test_a_map_file_that_is_not_utf8_is_one_line_naming_it(tmp_path, capsys):

@@ -363,6 +363,11 @@ def _header(stmt: ast.stmt) -> range:
 CACHED = {"cache", "lru_cache", "cached_property"}
 
 
+def _seen_run(function: ast.FunctionDef | ast.AsyncFunctionDef, ran: set[int]) -> bool:
+    """Did a test run a line of ``function``'s body (``ran``: the lines the record saw run)?"""
+    return bool(ran & set(range(function.body[0].lineno, function.end_lineno + 1)))
+
+
 def covering_tests(name: str, lines: set[int], record: dict) -> tuple[list[str] | None, str]:
     """The tests that run a mutated line of ``name``, from the baseline's record, and why; None
     (run the whole group) where the record cannot say: a line that runs at import or outside
@@ -383,8 +388,7 @@ def covering_tests(name: str, lines: set[int], record: dict) -> tuple[list[str] 
         }
         if decorators & CACHED:
             return None, f"line {line} is in a cached function"
-        body = range(functions[-1].body[0].lineno, functions[-1].end_lineno + 1)
-        if not any(str(k) in ran or k in imported for k in body):
+        if not _seen_run(functions[-1], {int(k) for k in ran} | imported):
             return None, f"line {line}: no test was seen to run {functions[-1].name}"
         header = _header(stmt)
         if any(k in imported for k in header):
@@ -482,7 +486,7 @@ def untaken(name: str, record: dict) -> tuple[list[int], list[str]]:
     for function in ast.walk(tree):
         if not isinstance(function, ast.FunctionDef | ast.AsyncFunctionDef):
             continue
-        if not ran & set(range(function.body[0].lineno, function.end_lineno + 1)):
+        if not _seen_run(function, ran):
             unseen.append(function.name)
             continue
         for stmt in ast.walk(function):
