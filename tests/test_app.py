@@ -1005,6 +1005,42 @@ def test_a_policys_reading_is_a_choice_of_its_declared_readings_and_reaches_the_
     assert app.model.value.scenario.temperature_form == other
 
 
+def test_a_switch_of_a_policy_of_ones_own_is_a_checkbox_that_reaches_the_settings() -> None:
+    """A policy's own ``bool`` parameter is a checkbox labelled as declared, at its default;
+    ticking it is the setting the next Reset builds from. The policy is registered after the
+    app's settings were made (as from a notebook with the app open): it is offered all the same."""
+    from swarm_forage.agents.policies import Policy, register, unregister
+    from swarm_forage.model.jit import rule
+    from swarm_forage.model.params import Param
+
+    @register
+    class Wanderer(Policy):
+        """A test policy with a switch: always EAST."""
+
+        NAME = "wanderer"
+        PARAMS = (Param("wander", bool, False, label="wander off", doc="a switch"),)
+
+        @staticmethod
+        @rule
+        def choose(me, sight, params, t, rng):
+            return 2
+
+    settings = solara.reactive(dict(SMALL))
+    page = solara.AppLayout(
+        children=[ForageApp(solara.reactive(AppModel(SMALL)), settings, solara.reactive(View()))]
+    )
+    _, rc = solara.render(page, handle_error=False)
+    try:
+        rc.find(v.Select, label="policy").widget.v_model = "wanderer"
+        switch = rc.find(v.Checkbox, label="wander off").widget
+        assert switch.v_model is False
+        switch.v_model = True
+        assert settings.value["policy"] == "wanderer" and settings.value["wander"] is True
+    finally:
+        rc.close()
+        unregister("wanderer")
+
+
 def test_a_slider_needs_both_ends_declared_or_given() -> None:
     from swarm_forage.visualization.controls import SLIDER_MAX, slider_range
 

@@ -296,12 +296,24 @@ def _policy(**attributes):
             {"PARAMS": (Param("epsilon", float, 0.5, "e", "another epsilon"),)},
             "declares 'epsilon' unlike another policy does",
         ),
+        (
+            {"PARAMS": (Param("zeal", float, 0.5, "z", "z"), Param("zeal", float, 0.5, "z", "z"))},
+            "declares 'zeal' twice",
+        ),
     ],
 )
 def test_register_refuses_inconsistent_declarations(attributes, message):
     with pytest.raises(ValueError, match=message):
         register(_policy(**attributes))
     assert "bad" not in REGISTRY
+
+
+def test_the_papers_policies_cannot_be_unregistered():
+    """``unregister`` forgets only policies of your own: the nine stay, whatever code asks."""
+    for name in PAPER_POLICIES:
+        with pytest.raises(ValueError, match=f"'{name}' is one of the paper's policies"):
+            unregister(name)
+        assert name in REGISTRY
 
 
 @pytest.mark.parametrize("thing", [type("Loose", (), {"NAME": "loose"}), "greedy", len])

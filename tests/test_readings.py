@@ -369,3 +369,22 @@ def test_a_store_from_before_the_readings_keeps_working_on_their_defaults(tmp_pa
     pd.testing.assert_frame_equal(
         again.drop(columns=[c for c in (*READINGS, *NEW_METRICS) if c in again]), expected
     )
+
+
+def test_a_parameter_of_each_kind_declared_since_a_store_was_made_reads_its_default(tmp_path):
+    """The column a parameter declared later gets holds its declared default for the runs
+    stored before it, whatever its kind: a number, a whole number, a switch, a text."""
+    spec = tmp_path / "tiny.toml"
+    spec.write_text('[sweep]\nname = "old"\nseeds = [3]\n[fixed]\nruns = 2\nsteps_per_run = 200\n')
+    out = tmp_path / "out"
+    assert main(["sweep", str(spec), "--out", str(out), "--workers", "1"]) == 0
+    late = {"repulsion_mm": 300.0, "rmax_c": 5, "global_t": False, "puck_placement": "fixed"}
+    assert {name: PARAMETERS[name].default for name in late} == late
+    with sqlite3.connect(out / "sweep.sqlite") as db:
+        for column in late:
+            db.execute(f'ALTER TABLE runs DROP COLUMN "{column}"')
+    db.close()
+    assert main(["sweep", str(spec), "--out", str(out), "--workers", "1"]) == 0
+    again = export_frame(out)
+    for name, default in late.items():
+        assert again[name].tolist() == [default, default], name

@@ -5,6 +5,8 @@ beta = alpha, ...). Fast: the suite the mutation tests run (``tools/mutation.sh`
 from __future__ import annotations
 
 import math
+import re
+from dataclasses import replace
 
 import numpy as np
 import pandas as pd
@@ -1312,3 +1314,82 @@ def test_a_parameter_whose_source_gives_the_papers_value_has_it_as_its_default()
             assert param.default in numbers, (name, param.default, param.source)
             checked += 1
     assert checked >= 8
+
+
+# --- declarations refused, values read: what a plugin's author meets first -------------------
+
+
+def test_a_parameter_declaration_is_refused_for_its_name_kind_or_a_missing_default():
+    from swarm_forage.model.params import Param
+
+    with pytest.raises(ValueError, match="parameter name 'two words' is not a Python identifier"):
+        Param("two words", float, 0.5, label="v", doc="v")
+    with pytest.raises(ValueError, match=r"parameter v: kind <class 'list'> is not one of"):
+        Param("v", list, [], label="v", doc="v")
+    with pytest.raises(ValueError, match="parameter v: default None needs optional=True"):
+        Param("v", float, None, label="v", doc="v")
+
+
+@pytest.mark.parametrize(
+    ("kind", "given", "expected"),
+    [
+        (bool, 1, True),
+        (bool, 0, False),
+        (int, "3", 3),
+        (int, "3.0", 3),
+        (int, 4.0, 4),
+        (float, "0.25", 0.25),
+        (str, "softmax", "softmax"),
+    ],
+)
+def test_a_value_is_read_as_its_parameters_own_type(kind, given, expected):
+    """A whole number written as text or as a float is an int, a text value stays text."""
+    from swarm_forage.model.params import Param
+
+    got = Param("v", kind, kind(), label="v", doc="v").coerce(given)
+    assert got == expected and type(got) is kind
+
+
+@pytest.mark.parametrize(
+    ("kind", "given", "says"),
+    [
+        (bool, "maybe", "true or false"),
+        (bool, 2, "true or false"),
+        (bool, 0.5, "true or false"),
+        (int, True, "a whole number"),
+        (int, "3.5", "a whole number"),
+        (int, None, "a whole number"),
+        (float, False, "a number"),
+        (str, 3, "a text value"),
+    ],
+)
+def test_a_value_of_another_type_is_refused_saying_what_it_must_be(kind, given, says):
+    from swarm_forage.model.params import Param
+
+    with pytest.raises(ValueError, match=f"^v = {re.escape(repr(given))} is not {says}$"):
+        Param("v", kind, kind(), label="v", doc="v").coerce(given)
+
+
+def test_the_docs_say_each_kind_of_range_in_words():
+    from swarm_forage.model.params import Param, table
+
+    assert Param("v", float, 0.0, label="v", doc="v").span() == "any finite number"
+    assert Param("v", str, "", label="v", doc="v").describe() == "text"
+    assert Param("v", bool, False, label="v", doc="v").describe() == "True / False"
+    assert Param("v", str, "a", label="v", doc="v", choices=("a", "b")).describe() == "a / b"
+    beta = Param("beta", float, None, label="b", doc="a rate", optional=True, none_means="alpha")
+    assert "| `beta` | None (= alpha) |" in table([beta])
+    assert "| `beta` | None |" in table([replace(beta, none_means="")])
+
+
+def test_a_metric_declaration_needs_a_name_and_a_compiled_rule_and_a_name_of_its_own():
+    compiled = metrics.METRICS[0].rule
+    with pytest.raises(ValueError, match="metric name 'two words' is not a Python identifier"):
+        metrics.Metric("two words", compiled, "x", "x")
+    with pytest.raises(ValueError, match=r"metric x: rule must be compiled with model\.jit\.rule"):
+        metrics.Metric("x", lambda sim: 0.0, "x", "x")
+    taken = metrics.METRICS[0].name
+    before = list(metrics.METRICS)
+    with pytest.raises(ValueError, match=f"a metric called '{taken}' exists already"):
+        metrics.register_metric(metrics.Metric(taken, compiled, "x", "x"))
+    assert before == metrics.METRICS

@@ -804,3 +804,19 @@ def test_forage_scores_defaults_are_the_scorings_own():
     )
     assert command.get_default("alpha") == ALPHA
     assert tuple(float(v) for v in command.get_default("settle").split(",")) == SETTLE
+
+
+def test_a_row_is_only_its_data_row_when_the_file_no_longer_reads_as_the_table_did(tmp_path):
+    """``csv_row`` gives the editor's line only while a second reading of the file agrees with
+    the table on its rows; otherwise (the file changed or went away since) the data row alone,
+    never a line that would point at the wrong row."""
+    from swarm_forage.experiments.score import csv_row
+
+    path = tmp_path / "runs.csv"
+    path.write_text('policy,note\ngreedy,"two\nlines"\n\nrandom,x\n')
+    frame = pd.read_csv(path, index_col=False)
+    assert csv_row(path, frame)(1) == "line 5 (data row 2)"  # after a cell of two lines, a blank
+    path.write_text("policy,note\ngreedy,x\n")  # a row fewer than the table read
+    assert csv_row(path, frame)(1) == "data row 2"
+    path.unlink()
+    assert csv_row(path, frame)(0) == "data row 1"

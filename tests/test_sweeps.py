@@ -303,9 +303,9 @@ class _Scheduler:
     """Enough of a ``distributed.Client`` and its ``as_completed`` to watch run_dask's window:
     futures finish in the order they were sent, each when run_dask asks for the next."""
 
-    def __init__(self, threads: int) -> None:
+    def __init__(self, threads: int, failing: frozenset = frozenset()) -> None:
         self.threads, self.asked, self.sent, self.in_flight, self.most = threads, 0, [], 0, 0
-        self.closed = False
+        self.closed, self.failing = False, failing
 
     def nthreads(self) -> dict[str, int]:
         self.asked += 1
@@ -329,6 +329,8 @@ class _Future:
         self.scheduler, self.key, self.task = scheduler, key, task
 
     def result(self):
+        if self.task in self.scheduler.failing:
+            raise RuntimeError(f"worker lost while running {self.key}")  # as KilledWorker does
         return {"task": self.task}
 
     def release(self) -> None:
@@ -342,6 +344,23 @@ class _Finished(list):
     def __iter__(self):
         while self:
             yield self.pop(0)
+
+
+def test_a_task_the_cluster_loses_is_an_error_of_that_task_and_the_others_go_on(monkeypatch):
+    """A future that raises (KilledWorker: the task took its workers down) is that task's
+    failure, said as run_planned says any (not stored, retried on resume); run_dask goes on."""
+    distributed = pytest.importorskip(
+        "distributed", reason="needs dask.distributed: pip install -e '.[cluster]'"
+    )
+    from types import SimpleNamespace
+
+    cluster = _Scheduler(2, failing=frozenset({3}))
+    monkeypatch.setattr(distributed, "as_completed", cluster.as_completed)
+    planned = [SimpleNamespace(task=i, key=f"t{i}") for i in range(6)]
+    done = {p.key: r for p, r in sweeps.run_dask(planned, cluster)}
+    assert done.pop("t3") == {"error": "RuntimeError: worker lost while running forage-t3"}
+    assert done == {f"t{i}": {"task": i} for i in (0, 1, 2, 4, 5)}
+    assert cluster.in_flight == 0 and cluster.closed  # the lost task's future released too
 
 
 def test_a_cluster_keeps_twice_its_threads_in_flight_rechecked_every_few_seconds(monkeypatch):

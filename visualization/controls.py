@@ -188,8 +188,8 @@ def ScenarioCard(settings: solara.Reactive[dict[str, Any]]) -> None:
     with solara.Card("Scenario", subtitle="Reset builds a new model from these"):
         solara.Select("policy", values=list(REGISTRY), value=policy, on_value=setter("policy"))
         own = [p.name for p in REGISTRY[policy].PARAMS]
-        for name in own:
-            _number(name, values[name], setter(name))
+        for name in own:  # a policy registered since these settings were made: its defaults
+            _number(name, values.get(name, PARAMETERS[name].default), setter(name))
         if not own:
             solara.Text(f"{policy} has no parameters of its own")
         solara.Select(

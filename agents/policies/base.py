@@ -138,6 +138,4 @@ def _plain(value: Any, param: Param) -> Any:
     rules compare numbers, not text); None stays (``derive`` replaces it)."""
     if param.choices and isinstance(value, str):
         return param.choices.index(value)
-    if isinstance(value, np.generic):
-        return value.item()
-    return value
+    return value  # a plain Python value already: the scenario coerced it (Param.coerce)
