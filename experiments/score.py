@@ -47,6 +47,7 @@ ALPHA = 0.05
 BASELINE = "random"  # random search: the policy every learner should beat
 PUCKS = "pucks_home"  # the reference's column it should be beaten in
 SETTLE = (3.0, 7.0)  # the paper: "the list size N maintains its range within 3 to 7"
+TOP = 5  # the best worlds a summary prints (``forage score --top``)
 NEEDED = ("policy", "set", "seed", "run")  # the identifiers every scored run has
 
 
@@ -458,7 +459,7 @@ def _settling(world: pd.DataFrame, settle: tuple[float, float]) -> dict[str, Any
     return out
 
 
-def summary_lines(table: pd.DataFrame, top: int = 5) -> list[str]:
+def summary_lines(table: pd.DataFrame, top: int = TOP) -> list[str]:
     """The best worlds, one line each, each followed by its line on random search (indented
     by two spaces: ``beat_random_line``)."""
     lines = []

@@ -254,10 +254,12 @@ def test_step_is_offered_while_paused_in_a_set_not_done(app: Rendered) -> None:
 
 def test_advance_says_the_seconds_its_rounds_took(monkeypatch) -> None:
     """What the app's timings show as the model's share of a frame: on a clock of our own where
-    a round costs 0.25 s, four rounds took 1 s (and the set's end stops the count early)."""
+    a round costs 0.25 s, four rounds took 1 s (and the set's end stops the count early). The
+    clock starts near its zero: only differences of ``perf_counter`` mean anything."""
     from swarm_forage.visualization import session
 
     clock = own_clock(monkeypatch, session)
+    clock.now = 0.5
     model = AppModel(SMALL)
     stepped = model.step
 

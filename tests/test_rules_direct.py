@@ -509,6 +509,29 @@ def test_sample_weights_cuts_one_draw_at_the_cumulative_weights():
         assert rules.sample_weights(*w, np.random.default_rng(seed)) == min(expected, 3)
 
 
+@pytest.mark.parametrize("allowed", [0b0001, 0b0011, 0b0101, 0b0110, 0b1001, 0b1110, 0b1011])
+def test_sample_among_draws_by_the_weights_of_the_allowed_actions_only(allowed):
+    """A blocked action weighs 0 and the others keep their weights, however small their sum
+    (probabilities below 1 once some are blocked): the same draw as ``sample_weights`` of the
+    masked weights. Each action's own bit: 1 for action 0 up to 8 for action 3."""
+    w = np.array([0.05, 0.1, 0.15, 0.2])  # a sum below 1 among any of them
+    masked = np.where([allowed >> a & 1 for a in range(4)], w, 0.0)
+    for seed in range(40):
+        got = rules.sample_among(*w, allowed, np.random.default_rng(seed))
+        assert got == drawn(masked, seed), (seed, got)
+
+
+def test_sample_among_is_uniform_among_the_allowed_when_they_all_weigh_nothing():
+    for seed in range(20):
+        expected = rules.random_member(0b1010, np.random.default_rng(seed))
+        assert rules.sample_among(0.5, 0.0, 0.5, 0.0, 0b1010, np.random.default_rng(seed)) == (
+            expected
+        )
+    assert {
+        rules.sample_among(0.5, 0.0, 0.5, 0.0, 0b1010, np.random.default_rng(s)) for s in range(20)
+    } == {1, 3}
+
+
 def test_temperature_follows_eq_6_with_any_constants():
     assert rules.temperature(7.0, 0.5, 2) == pytest.approx(7.0 * math.exp(-1.0) + 1.0)
     assert rules.temperature(0.0, 0.5, 2) == 1.0

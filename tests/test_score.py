@@ -791,11 +791,12 @@ def test_a_sweep_folder_is_read_from_its_store_and_named_by_it_when_it_cannot_be
 
 
 def test_forage_scores_defaults_are_the_scorings_own():
-    """``forage score`` without --alpha or --settle scores as ``score()`` does by default."""
+    """``forage score`` without --alpha, --settle or --top scores and prints as ``score()``
+    and ``summary_lines`` do by default (the CLI does not import the scoring to parse)."""
     import argparse
 
     from swarm_forage.cli import build_parser
-    from swarm_forage.experiments.score import ALPHA, SETTLE
+    from swarm_forage.experiments.score import ALPHA, SETTLE, TOP
 
     (command,) = (
         a.choices["score"]
@@ -804,6 +805,7 @@ def test_forage_scores_defaults_are_the_scorings_own():
     )
     assert command.get_default("alpha") == ALPHA
     assert tuple(float(v) for v in command.get_default("settle").split(",")) == SETTLE
+    assert command.get_default("top") == TOP
 
 
 def test_a_row_is_only_its_data_row_when_the_file_no_longer_reads_as_the_table_did(tmp_path):
