@@ -147,8 +147,8 @@ def test_a_reading_at_its_default_leaves_the_task_key_as_it_was():
 @pytest.mark.parametrize(
     ("reading", "global_t", "expected"),
     [
-        ("time-steps", False, 36),
-        ("time-steps", True, 96),
+        ("time-steps", False, 38),
+        ("time-steps", True, 98),
         ("decisions", False, 9),
         ("decisions", True, 24),
         ("runs", False, 2),
@@ -156,8 +156,9 @@ def test_a_reading_at_its_default_leaves_the_task_key_as_it_was():
     ],
 )
 def test_the_temperature_clock_counts_what_its_reading_says(reading, global_t, expected):
-    # run 3 of the set (2 done), 36 time-steps into it, 96 into the set, 4 time-steps a move
-    now = clock(run=2, run_step=36, set_step=96, round=24)
+    # run 3 of the set (2 done), 38 time-steps into it, 98 into the set, 4 time-steps a move:
+    # 9 and 24 decisions made, the move under way not one yet (decisions are whole)
+    now = clock(run=2, run_step=38, set_step=98, round=24)
     code = PARAMETERS["temperature_clock"].choices.index(reading)
     rules_protocol = protocol(move_steps=4, global_t=global_t, temperature_clock=code)
     assert policy_clock.py_func(now, rules_protocol) == expected
