@@ -809,6 +809,23 @@ def test_scheduler_problems_are_one_clear_line_before_anything_is_written(tmp_pa
     assert not out.exists()
 
 
+def test_a_scheduler_reached_is_let_go_when_the_output_folder_is_refused(
+    tmp_path, capsys, monkeypatch
+):
+    """The client of ``--scheduler`` is closed when the sweep stops before its run loop (a
+    bad ``--out``), not left open to the cluster until the process ends."""
+    closed = []
+
+    class Client:
+        def close(self) -> None:
+            closed.append(True)
+
+    monkeypatch.setattr(sweeps, "connect", lambda address: Client())
+    spec, afile = str(write(tmp_path, TINY)), write(tmp_path, "precious", name="results")
+    _sweep_fails(capsys, [spec, "--out", str(afile), "--scheduler", "tcp://h:1"], "not a folder")
+    assert closed == [True] and afile.read_text() == "precious"
+
+
 def test_a_failing_task_is_not_stored_and_is_retried_on_resume(tmp_path, capsys, monkeypatch):
     import swarm_forage.experiments.sweeps
 
@@ -1210,7 +1227,7 @@ def test_a_store_that_cannot_be_opened_is_one_refusal_naming_it(tmp_path):
         Store(tmp_path)
 
 
-def test_a_scheduler_without_dask_installed_is_one_line_saying_what_to_install(monkeypatch):
+def test_a_scheduler_without_the_cluster_extras_is_one_line_saying_what_to_install(monkeypatch):
     import types
 
     from swarm_forage.errors import UsageError
