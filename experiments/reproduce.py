@@ -74,8 +74,8 @@ class Reproduction:
     complete: bool
     sets_done: int
     sets_planned: int
-    sets_resumed: int = 0  # sets found stored already (an earlier, stopped reproduce)
-    code: int = 0  # the exit code: 0 complete, 1 some sets failed, 130 interrupted
+    sets_resumed: int  # sets found stored already (an earlier, stopped reproduce)
+    code: int  # the exit code: 0 complete, 1 some sets failed, 130 interrupted
 
 
 def reproduce(
