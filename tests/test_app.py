@@ -189,6 +189,21 @@ def test_play_waits_out_each_frames_time_before_the_next(app: Rendered, monkeypa
     assert app.model.value.set_step == 1
 
 
+def test_play_waits_out_a_frames_rest_of_under_a_second_too(app: Rendered, monkeypatch) -> None:
+    """However little of the frame's time is left (here 0.9 s), play waits it out: the next
+    frame's step comes no sooner."""
+    from swarm_forage.visualization import app as served
+
+    monkeypatch.setattr(served, "rest_of_frame", lambda started: 0.9)
+    app.field(v.Select, "steps per frame").v_model = 1
+    app.button("▶").click()
+    wait_for(lambda: app.model.value.set_step >= 1)
+    time.sleep(0.2)  # many frames' time, were it not waiting
+    assert app.model.value.set_step == 1
+    app.button("❚❚").click()
+    wait_for(lambda: not app.button("Step").disabled)
+
+
 def test_the_wait_after_a_frame_is_what_its_work_left_of_the_frames_time(monkeypatch) -> None:
     from swarm_forage.visualization import app as served
 
