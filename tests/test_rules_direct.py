@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 import re
+import warnings
 from dataclasses import replace
 
 import numpy as np
@@ -895,11 +896,15 @@ def test_resetting_the_world_empties_every_gripper_and_sets_searching():
 
 
 def test_policy_gauge_is_the_runs_mean_report_over_all_robots():
+    """... and NaN when no robot reported, without dividing by zero: compiled, 0 / 0 raises
+    ZeroDivisionError (numba's Python error model); as plain Python on numpy's floats, it warns."""
     b = Bench(4, 4, robots=3)
     b.sim.swarm.gauge[:] = [[10.0, 2.0], [6.0, 2.0], [0.0, 0.0]]
     assert b.measure()["policy_gauge"] == 4.0  # (10 + 6) / (2 + 2)
     b.sim.swarm.gauge[:] = 0.0
-    assert math.isnan(b.measure()["policy_gauge"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        assert math.isnan(b.measure()["policy_gauge"])
 
 
 def test_metrics_are_found_by_name():
