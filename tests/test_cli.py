@@ -47,6 +47,7 @@ def test_run_writes_the_per_run_csv_and_provenance(tmp_path, capsys):
     runs = pd.read_csv(out / "runs.csv")
     assert tuple(runs.columns) == run_columns()
     assert runs["run"].tolist() == [1, 2, 3]
+    assert (runs["set"] == 1).all()  # its one set, numbered from 1 as a sweep's sets are
     assert (runs["policy"] == "greedy").all() and (runs["seed"] == 9).all()
     assert (runs["epsilon"] == 0.1).all() and (runs["steps_per_run"] == 400).all()
     meta = json.loads((out / "provenance.json").read_text())
