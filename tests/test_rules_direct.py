@@ -635,6 +635,20 @@ def test_probability_matching_gives_p_min_to_any_action_below_the_floor_whicheve
             assert got == drawn(p, seed), (k, seed)
 
 
+def test_probability_matching_weighs_small_weights_as_large_ones():
+    """Weights a fraction above the floor, summing below 1, are eq. 9's weights all the same:
+    only no weight at all (every Q at or below the floor) is uniform."""
+    scenario = ForagingScenario(policy="probability-matching", gamma=0.6, p_min=0.05, **REWARDS)
+    params = ProbabilityMatching.pack(scenario)
+    w = np.array([0.1, 0.2, 0.3, 0.0])  # their sum 0.6
+    p = 0.05 + (1 - 4 * 0.05) * w / w.sum()
+    for seed in range(60):
+        got = ProbabilityMatching.choose(
+            robot(params.floor + w), SIGHT, params, 0, np.random.default_rng(seed)
+        )
+        assert got == drawn(p, seed), seed
+
+
 @pytest.mark.parametrize("k", range(4))
 def test_probability_matchings_state_min_reading_gives_p_min_to_the_lowest_whichever_it_is(k):
     """pm_negative = "state-min": w = Q(s, a) - min_b Q(s, b), so the state's lowest action,
@@ -840,6 +854,26 @@ def test_range_checks_at_the_open_and_closed_ends_and_past_64_bits():
         with pytest.raises(ValueError, match="whole numbers of at most 9223372036854775807"):
             PARAMETERS["n_min"].check(huge)
     runs.check(2**63 - 1)
+
+
+@pytest.mark.parametrize(
+    ("name", "taken", "refused", "says"),
+    [
+        ("epsilon", (0.0, 1.0), (-0.01, 1.01), r"in \[0, 1\]"),  # a probability (eq. 3)
+        ("p_min", (0.0, 0.25), (-0.01, 0.26), r"in \[0, 0.25\]"),  # 4 p_min <= 1 (eqs. 9-12)
+        ("beta", (0.01, 1.0), (0.0, 1.01), r"in \(0, 1\]"),  # a rate (eqs. 11-12)
+    ],
+)
+def test_a_policys_probabilities_and_rates_are_taken_to_their_ends_and_no_further(
+    name, taken, refused, says
+):
+    from swarm_forage.model.scenario import PARAMETERS
+
+    for value in taken:
+        PARAMETERS[name].check(value)
+    for value in refused:
+        with pytest.raises(ValueError, match=f"^{name} = {value} must be {says}$"):
+            PARAMETERS[name].check(value)
 
 
 # --- what a sample of mutants left alive (tools/mutation.sh) ------------------------------------

@@ -809,6 +809,29 @@ def test_scheduler_problems_are_one_clear_line_before_anything_is_written(tmp_pa
     assert not out.exists()
 
 
+def test_a_store_refused_or_unopenable_is_one_line_and_a_store_opened_is_closed(
+    tmp_path, capsys, monkeypatch
+):
+    """forage sweep into a folder whose database cannot be opened (here a folder where the
+    file goes) is one line naming it; into another sweep file's folder, one line too, and the
+    store it opened to find that out is closed again."""
+    from swarm_forage.experiments.store import Store
+
+    spec = str(write(tmp_path, TINY))
+    blocked = tmp_path / "blocked"
+    (blocked / "sweep.sqlite").mkdir(parents=True)
+    _sweep_fails(capsys, [spec, "--out", str(blocked)], f"cannot open {blocked / 'sweep.sqlite'}")
+    other = tmp_path / "other"
+    other.mkdir()
+    theirs = Store(other)
+    theirs.claim({"sweep_hash": "ab" * 20, "name": "tiny", "engine": "kernel"})
+    theirs.close()
+    closed, close = [], Store.close
+    monkeypatch.setattr(Store, "close", lambda self: closed.append(self) or close(self))
+    _sweep_fails(capsys, [spec, "--out", str(other)], "different sweep file")
+    assert [store.path for store in closed] == [other / "sweep.sqlite"]
+
+
 def test_a_scheduler_reached_is_let_go_when_the_output_folder_is_refused(
     tmp_path, capsys, monkeypatch
 ):
