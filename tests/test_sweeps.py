@@ -866,8 +866,9 @@ def test_a_failing_task_is_not_stored_and_is_retried_on_resume(tmp_path, capsys,
     assert "1 task(s) failed" in err and "RuntimeError: boom" in err
     assert len(export_frame(out)) == 3 * 2
     monkeypatch.setattr(swarm_forage.experiments.sweeps, "stream_task", real)
-    assert main(["sweep", spec, "--out", str(out), "--workers", "1"]) == 0
-    assert "3 already stored, 1 to run" in capsys.readouterr().err
+    assert main(["sweep", spec, "--out", str(out), "--workers", "2"]) == 0
+    # one task left: it runs in one process, however many workers were offered
+    assert "3 already stored, 1 to run on 1 local process(es)" in capsys.readouterr().err
     assert len(export_frame(out)) == 4 * 2
 
 
