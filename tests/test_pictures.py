@@ -84,16 +84,22 @@ def small_world() -> tuple[np.ndarray, np.ndarray]:
     return obstacle, home
 
 
-def test_the_arena_with_robots_in_every_mode_pucks_and_a_highlight():
+@pytest.mark.parametrize(
+    ("cell", "name"),
+    [(16, "arena"), (40, "arena-cell-40")],  # the videos' size, and a large `forage record --cell`
+)
+def test_the_arena_with_robots_in_every_mode_pucks_and_a_highlight(cell, name):
+    """At the videos' size and at a large one: the sprites' parts (rims, grippers, the puck
+    carried) are sized from the cell, and rounding hides some of their proportions at 16 px."""
     obstacle, home = small_world()
-    renderer = Renderer(obstacle, home, cell=16)  # the videos' size
+    renderer = Renderer(obstacle, home, cell=cell)
     puck = np.zeros((6, 4), bool)
     puck[3, 2] = puck[4, 0] = True
     pos = np.array([[0, 0], [1, 2], [3, 3], [5, 1], [4, 2]])
     carrying = np.array([0, 1, 0, 1, 0])
     modes = [rules.SEARCHING, rules.GRABBING, rules.HOMING, rules.DEPOSIT_MODE, rules.SEARCHING]
     frame = renderer.frame(puck, pos, carrying, np.array(modes), highlight=2)
-    same_as_kept("arena", frame)
+    same_as_kept(name, frame)
 
 
 def test_an_overlay_over_the_floor_and_its_colour_bars():
