@@ -44,6 +44,8 @@ def test_run_writes_the_per_run_csv_and_provenance(tmp_path, capsys):
         ]
     )
     assert code == 0
+    printed = capsys.readouterr().out
+    assert "the first and last runs" not in printed  # three runs: all of them are shown
     runs = pd.read_csv(out / "runs.csv")
     assert tuple(runs.columns) == run_columns()
     assert runs["run"].tolist() == [1, 2, 3]

@@ -413,10 +413,13 @@ def test_every_environment_takes_the_same_options_and_shows_them(make):
 @pytest.mark.parametrize("make", CONSTRUCTORS, ids=["aec", "parallel", "single"])
 def test_every_environment_renders_each_mode_alike(make, capsys):
     """render(): rgb_array is the project's renderer's frame, ansi the text map, human prints
-    that text (as reset and step do too) and returns None, in each environment."""
+    that text (as reset and step do too) and returns None, in each environment. Each mode is
+    given as text read at run time (equal to the name, another object): compared as text."""
     shown = {}
     for mode in ("rgb_array", "ansi", "human"):
-        env = make(render_mode=mode, max_cycles=50)
+        read = "".join(list(mode))
+        assert read == mode and read is not mode
+        env = make(render_mode=read, max_cycles=50)
         env.reset(seed=3)
         shown[mode] = env.render()
         task = (env.aec if isinstance(env, SingleRobotEnv) else env).task

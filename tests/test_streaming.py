@@ -242,13 +242,16 @@ def test_a_billion_runs_are_refused_in_one_line_before_any_work(tmp_path, capsys
 )
 def test_the_size_estimate_is_at_least_what_a_real_set_takes(policy, steps):
     """row_sizes is what refuses a request that cannot fit: its estimate of a set's runs.csv
-    lines and of its table in memory is at least the bytes a real set of the same task takes."""
+    lines and of its table in memory is at least the bytes a real set of the same task takes,
+    and not much more (within a quarter), so that a request that fits is not refused."""
     scenario = ForagingScenario(policy=policy, runs=5, steps_per_run=steps)
     task = SetTask(scenario.params(), 1, 7, "kernel")
     line, held = protocol.row_sizes(task, scenario)
     rows = run_task(task)
-    assert line * len(rows) >= len(rows.to_csv(index=False, header=False).encode())
-    assert held * len(rows) >= rows.memory_usage(index=False, deep=False).sum()
+    written = len(rows.to_csv(index=False, header=False).encode())
+    in_memory = rows.memory_usage(index=False, deep=False).sum()
+    assert written <= line * len(rows) <= 1.25 * written
+    assert in_memory <= held * len(rows) <= 1.25 * in_memory
 
 
 def test_sets_too_large_to_hold_on_several_workers_are_refused(tmp_path, capsys, monkeypatch):
