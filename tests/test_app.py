@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import gc
 import itertools
+import logging
 import re
 import threading
 import time
@@ -1066,3 +1067,27 @@ def test_a_slider_needs_both_ends_declared_or_given() -> None:
     assert "steps_per_run" not in SLIDER_MAX
     with pytest.raises(ValueError, match="steps_per_run is declared without an upper bound"):
         slider_range("steps_per_run")
+
+
+def test_the_servers_log_counts_the_models_alive_as_they_are_built_and_freed(caplog) -> None:
+    """What the app's memory study reads (benchmarks/app_load.py): each model built and freed
+    is a line with the number of models this server then holds, one more or one fewer."""
+
+    def counts() -> list[int]:
+        found = [re.search(r"; (\d+) on this server", r.getMessage()) for r in caplog.records]
+        return [int(m.group(1)) for m in found if m]
+
+    gc.collect()  # no other test's model left to be freed in between
+    gc.disable()
+    try:
+        with caplog.at_level(logging.INFO, logger="swarm_forage.visualization.session"):
+            first = AppModel(SMALL)
+            second = AppModel(SMALL)
+            built = counts()
+            del first, second
+            gc.collect()
+            freed = counts()[len(built) :]
+    finally:
+        gc.enable()
+    assert built[1] == built[0] + 1
+    assert freed == [built[1] - 1, built[1] - 2]
