@@ -74,15 +74,20 @@ class Rendered:
         return self.rc.find(FrameView).widget
 
 
-@pytest.fixture
-def app() -> Rendered:
-    settings = solara.reactive(dict(SMALL))
+def render_page(settings: Any) -> Rendered:
+    """This app's page for ``settings`` (a reactive dict), on a model of SMALL."""
     view = solara.reactive(View())
     model = solara.reactive(AppModel(SMALL))
     page = solara.AppLayout(children=[ForageApp(model, settings, view)])
     _, rc = solara.render(page, handle_error=False)
-    yield Rendered(model, settings, view, rc)
-    rc.close()
+    return Rendered(model, settings, view, rc)
+
+
+@pytest.fixture
+def app() -> Rendered:
+    rendered = render_page(solara.reactive(dict(SMALL)))
+    yield rendered
+    rendered.rc.close()
 
 
 def test_step_advances_the_model_and_the_frame_shows_it(app: Rendered) -> None:
@@ -382,9 +387,7 @@ def test_the_map_chosen_is_the_map_set_whatever_its_name(monkeypatch, tmp_path, 
         (tmp_path / other).write_text(data_file("maps", "default.txt").read_text())
     monkeypatch.setattr(controls, "map_names", lambda: ["default", "#1 corridor", "~ last"])
     settings = solara.reactive(dict(SMALL))
-    model = solara.reactive(AppModel(SMALL))
-    page = solara.AppLayout(children=[ForageApp(model, settings, solara.reactive(View()))])
-    _, rc = solara.render(page, handle_error=False)
+    rc = render_page(settings).rc
     try:
         choose = rc.find(v.Select, label="map").widget
         choose.v_model = name
@@ -1027,27 +1030,14 @@ def test_a_switch_of_a_policy_of_ones_own_is_a_checkbox_that_reaches_the_setting
     """A policy's own ``bool`` parameter is a checkbox labelled as declared, at its default;
     ticking it is the setting the next Reset builds from. The policy is registered after the
     app's settings were made (as from a notebook with the app open): it is offered all the same."""
-    from swarm_forage.agents.policies import Policy, register, unregister
-    from swarm_forage.model.jit import rule
+    from swarm_forage.agents.policies import register, unregister
     from swarm_forage.model.params import Param
-
-    @register
-    class Wanderer(Policy):
-        """A test policy with a switch: always EAST."""
-
-        NAME = "wanderer"
-        PARAMS = (Param("wander", bool, False, label="wander off", doc="a switch"),)
-
-        @staticmethod
-        @rule
-        def choose(me, sight, params, t, rng):
-            return 2
+    from tests.test_policies import policy_of
 
     settings = solara.reactive(dict(SMALL))
-    page = solara.AppLayout(
-        children=[ForageApp(solara.reactive(AppModel(SMALL)), settings, solara.reactive(View()))]
-    )
-    _, rc = solara.render(page, handle_error=False)
+    wander = Param("wander", bool, False, label="wander off", doc="a switch")
+    register(policy_of(NAME="wanderer", PARAMS=(wander,)))
+    rc = render_page(settings).rc
     try:
         rc.find(v.Select, label="policy").widget.v_model = "wanderer"
         switch = rc.find(v.Checkbox, label="wander off").widget

@@ -272,7 +272,8 @@ def test_a_tenth_policy_registers_without_touching_the_model():
         unregister("always-east")
 
 
-def _policy(**attributes):
+def policy_of(**attributes):
+    """A policy class that always goes NORTH, its declarations ``attributes`` (NAME "bad")."""
     from swarm_forage.model.jit import rule
 
     @rule
@@ -304,7 +305,7 @@ def _policy(**attributes):
 )
 def test_register_refuses_inconsistent_declarations(attributes, message):
     with pytest.raises(ValueError, match=message):
-        register(_policy(**attributes))
+        register(policy_of(**attributes))
     assert "bad" not in REGISTRY
 
 
@@ -332,7 +333,7 @@ def test_a_wrong_rule_signature_is_refused():
         return 0
 
     with pytest.raises(ValueError, match="choose takes 13 arguments, not 5"):
-        register(_policy(choose=staticmethod(choose)))
+        register(policy_of(choose=staticmethod(choose)))
 
 
 def test_params_are_named_records_of_the_declared_values():
