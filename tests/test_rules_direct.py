@@ -1392,6 +1392,19 @@ def test_a_parameter_declaration_is_refused_for_its_name_kind_or_a_missing_defau
         Param("v", float, None, label="v", doc="v")
 
 
+def test_a_parameter_declaration_is_read_only():
+    """One declaration is read by the scenario, the CLI, the app and the docs alike: a change
+    is a new declaration (``dataclasses.replace``), never an edit every reader would see."""
+    from dataclasses import FrozenInstanceError
+
+    from swarm_forage.model.scenario import PARAMETERS
+
+    alpha = PARAMETERS["alpha"]
+    with pytest.raises(FrozenInstanceError):
+        alpha.default = 0.9
+    assert replace(alpha, default=0.9).default == 0.9 and PARAMETERS["alpha"].default != 0.9
+
+
 @pytest.mark.parametrize(
     ("kind", "given", "expected"),
     [
