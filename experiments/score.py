@@ -103,14 +103,23 @@ def load_results(path: Path | str, metrics: Sequence[str] = ()) -> pd.DataFrame:
         raise UsageError(f"{path} holds no results (runs.csv or sweep.sqlite)")
     missing = [c for c in NEEDED if c not in frame]
     if missing:
-        raise UsageError(f"{source}: the results have no {missing[0]!r} column")
+        raise UsageError(f"{source}: the results have no {_columns(missing)}")
     if frame.empty:
         raise UsageError(f"{source}: the results hold no runs")
     _policy_names(frame, f"{source}: the results", row)
     missing = [c for c in metrics if c not in frame]
     if missing:
-        raise UsageError(f"{source}: the results have no {missing[0]!r} column")
+        raise UsageError(f"{source}: the results have no {_columns(missing)}")
     return check_numbers(frame, [*NUMBER_IDS, *metrics], str(source), row)
+
+
+def _quoted(names: list[str]) -> str:
+    """Every name a refusal is about, so that one fix mends them all: ``'a', 'b'``."""
+    return ", ".join(map(repr, names))
+
+
+def _columns(names: list[str]) -> str:
+    return f"{_quoted(names)} column" + "s" * (len(names) > 1)
 
 
 def csv_row(path: Path, frame: pd.DataFrame) -> Callable[[Any], str]:
@@ -317,7 +326,9 @@ def score(
     policies = [p for p in complete.index if p in set(runs["policy"])]
     missing = [p for p in complete.index if p not in set(runs["policy"])]
     if missing:
-        raise UsageError(f"the results have no runs of {missing[0]!r}, which the reference lists")
+        raise UsageError(
+            f"the results have no runs of {_quoted(missing)}, which the reference lists"
+        )
     if len(policies) < 2:
         raise UsageError("scoring needs at least two policies in both the results and reference")
     ways = {column: candidates(column) for column in complete.columns}
@@ -497,7 +508,7 @@ def verdict_lines(
     if missing:
         return [
             "verdict: not scored (forage score needs every policy the table ranks; "
-            f"no {missing[0]!r})"
+            f"no {_quoted(missing)})"
         ]
     table = score(runs, reference)
     own = table

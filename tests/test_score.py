@@ -201,6 +201,8 @@ def test_a_folder_without_results_says_so(tmp_path, capsys):
     [
         ("policy,pucks_home,wibble\nA,1,2\nB,2,1\nC,3,3\n", "'wibble' is not a metric"),
         ("policy,pucks_home\nA,1\nB,2\nD,3\n", "no runs of 'D'"),
+        # every policy the results lack, in one line: one fix for them all
+        ("policy,pucks_home\nA,1\nB,2\nD,3\nE,4\n", "no runs of 'D', 'E', which"),
         ("pucks_home\n1\n2\n", "has no 'policy' column"),
         ("policy\nA\nB\n", "has no columns to compare"),
         ("policy,pucks_home\nA,many\nB,2\n", "is not numeric"),
@@ -243,6 +245,22 @@ def test_score_refuses_runs_without_a_column_the_reference_is_read_through(refer
         score(runs_frame().drop(columns="collisions"), reference)
 
 
+def test_results_without_several_columns_are_refused_naming_each(tmp_path):
+    """One line names every column the results lack, ids and metrics alike: one fix for all."""
+    from swarm_forage.experiments.score import load_results
+
+    path = tmp_path / "runs.csv"
+    runs_frame().drop(columns=["seed", "policy"]).to_csv(path, index=False)
+    with pytest.raises(UsageError, match=r"the results have no 'policy', 'seed' columns$"):
+        load_results(path)
+    runs_frame().drop(columns=["collisions", "pucks_home"]).to_csv(path, index=False)
+    with pytest.raises(UsageError, match=r"no 'pucks_home', 'collisions' columns$"):
+        load_results(path, ["pucks_home", "collisions"])
+    runs_frame().drop(columns=["collisions"]).to_csv(path, index=False)
+    with pytest.raises(UsageError, match=r"no 'collisions' column$"):
+        load_results(path, ["pucks_home", "collisions"])
+
+
 def test_a_reference_column_named_as_a_metric_of_no_declared_reference_reads_that_metric():
     references = {m.reference for m in (*METRICS, *SET_METRICS) if m.reference}
     plain = [name for name in metric_names() if name not in references]
@@ -259,7 +277,7 @@ def test_malformed_results_get_one_line_and_exit_code_2(tmp_path, capsys):
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
     bad.write_text("policy,set\nA,1\n")
     assert main(["score", str(bad)]) == 2
-    assert "no 'seed' column" in capsys.readouterr().err
+    assert "no 'seed', 'run' columns" in capsys.readouterr().err
     runs = runs_frame()
     runs.loc[3, "policy"] = None  # found by the fuzzer: a traceback (KeyError 'nan')
     runs.to_csv(bad, index=False)
@@ -654,6 +672,7 @@ def test_the_verdict_is_the_score_of_the_tables_own_reading_then_the_best(refere
     assert verdict_lines(runs[runs["policy"] != "B"], {}, reference) == [
         "verdict: not scored (forage score needs every policy the table ranks; no 'B')"
     ]
+    assert verdict_lines(runs[runs["policy"] == "A"], {}, reference)[0].endswith("no 'B', 'C')")
 
 
 samples = st.lists(
