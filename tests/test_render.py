@@ -231,6 +231,18 @@ def test_an_image_format_not_known_is_refused_and_empty_text_draws_nothing():
     assert lettering.write(image, 7, 3, "A") > 7 and (image < 255).any()
 
 
+@pytest.mark.parametrize("size", [10, 12, 16])
+def test_a_line_of_text_holds_its_letters_whole(size):
+    """A line is as tall as the font's ascent and descent together: the ink of capitals and
+    of descenders (Pillow's own box of it) lies inside the line's mask, none cut off."""
+    text = "Run Ag jy"
+    _, top, _, bottom = lettering.font(size).getbbox(text)
+    cover = lettering.mask(text, size)
+    assert top >= 0 and bottom <= cover.shape[0]
+    ink = np.flatnonzero(cover.max(axis=1) > 0)
+    assert ink[-1] - ink[0] + 1 >= bottom - top - 1  # all of the ink's rows are drawn
+
+
 def test_the_tabu_overlay_follows_the_capability(bench_sim):
     fifo, greedy = get_policy("fifo-list"), get_policy("greedy")
     assert "tabu" in offered(fifo) and "tabu" not in offered(greedy)

@@ -25,6 +25,7 @@ from swarm_forage.model.jit import SOURCE_DIGEST
 from swarm_forage.model.metrics import table_metrics
 from swarm_forage.model.scenario import PARAMETERS
 from swarm_forage.paths import data_file
+from tests.conftest import own_clock
 
 ROOT = Path(__file__).resolve().parent.parent
 FORAGE = [sys.executable, "-m", "swarm_forage.cli"]
@@ -882,6 +883,17 @@ def test_the_paper_policies_not_cached_yet_compile_once_for_all_nine_and_say_so(
     protocol.warm_up(["greedy", "random", "greedy", "fifo-list"], say=True)
     (line,) = capsys.readouterr().err.splitlines()  # one engine, one compile, one line
     assert line.startswith("compiling the kernel code of the paper's nine policies, first use only")
+    # the line says how long the compile took: a difference of two readings of the clock,
+    # whose reference point is undefined (Python's docs), so also on a clock near zero
+    clock = own_clock(monkeypatch, protocol)
+    clock.now = 0.5
+
+    def compile_set(policy: str, engine: str) -> None:
+        clock.now += 27.4
+
+    monkeypatch.setattr(protocol, "_tiny_set", compile_set)
+    protocol.warm_up(["rmax"], say=True)
+    assert capsys.readouterr().err.endswith("first use only ... 27 s\n")
 
 
 def test_default_workers_are_the_cpus_this_process_may_run_on(monkeypatch):
