@@ -3,8 +3,9 @@
 A mutant runs only the tests that run a line it changed: a test the record leaves out that
 would have killed it makes a survivor of a killed mutant. So the record is checked on a small
 package of its own, run by pytest with the tool's plugin as the baseline runs it: each test's
-lines, a module fixture's lines for every test that uses it, module-level code as import, and
-the tests that start another process.
+lines, a module fixture's lines for every test that uses it, module-level code as import, what
+a cached function's call runs (for the first test to miss the cache only), and the tests that
+start another process.
 """
 
 from __future__ import annotations
@@ -44,6 +45,15 @@ def prepared():
 @functools.cache
 def table():
     return double(10)
+
+
+def part():
+    return 7
+
+
+@functools.lru_cache
+def looked_up():
+    return part() + 1
 
 
 def spawn():
@@ -91,6 +101,14 @@ def test_ready_two(ready):
 
 def test_spawns():
     mini.spawn()
+
+
+def test_looks_up_first():
+    assert mini.looked_up() == 8
+
+
+def test_looks_up_again():
+    assert mini.looked_up() == 8  # the cache's: part() does not run again
 """
 
 
@@ -146,6 +164,12 @@ def test_each_line_is_recorded_with_the_tests_that_run_it(recorded) -> None:
     assert record["spawns"] == ["tests/test_mini.py::test_spawns"]
     assert line_of("LIMIT = 3") in record["import"]["swarm_forage/mini.py"]
     assert str(line_of("LIMIT = 3")) not in record["lines"]["swarm_forage/mini.py"]
+    # what a cached call runs is on record for the test that missed the cache first only,
+    # so it is marked: the cached function's lines and those of the functions it calls
+    assert runners_of(record, "    return 7") == {"test_looks_up_first"}
+    assert record["cached"]["swarm_forage/mini.py"] == sorted(
+        [line_of("    return part() + 1"), line_of("    return 7")]
+    )
 
 
 def test_a_mutant_runs_the_tests_of_its_lines_or_its_whole_group_where_the_record_cannot_say(
@@ -175,6 +199,7 @@ def test_a_mutant_runs_the_tests_of_its_lines_or_its_whole_group_where_the_recor
     # the record cannot say: module-level code, a cached function, a function nobody ran
     assert picked("LIMIT = 3", "LIMIT = 4") is None
     assert picked("return double(10)", "return double(11)") is None
+    assert picked("return 7", "return 6") is None  # run by a cached function's call
     assert picked("    return 1\n\n\ndef unused", "    return 2\n\n\ndef unused") == [
         "test_small",
         "test_spawns",

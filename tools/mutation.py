@@ -35,7 +35,8 @@ the package (``covers-<group>.json``; a fixture's lines count for every test tha
 A mutant then runs only the tests that run a line it changed, and the tests that start other
 processes (whose lines are not seen); none of either, and it survives without a test run. It
 runs its whole group where the record cannot say: a line run at import or outside any
-function, in a cached function, or in a function no test was seen to run as Python (compiled
+function, in a cached function or one a cached function's call ran (a cache miss: only the
+first test to ask is on record), or in a function no test was seen to run as Python (compiled
 code, another process). What the record still misses: state one test leaves for another in a
 cache of the package's own (a module-level dict), where only the first test to fill it is on
 record.
@@ -46,6 +47,7 @@ from __future__ import annotations
 import ast
 import difflib
 import fnmatch
+import functools
 import hashlib
 import json
 import math
@@ -147,15 +149,52 @@ def pytest_sessionfinish(session, exitstatus) -> None:
 RECORDING = os.environ.get("MUTATION_RECORD")  # the file the record goes to, if recording
 _ROOT = str(HERE) + os.sep
 _OURS = str(HERE / "swarm_forage") + os.sep
-_record: dict = {"import": set(), "tests": {}, "fixtures": {}, "spawns": set()}
+_record: dict = {"import": set(), "tests": {}, "fixtures": {}, "spawns": set(), "cached": set()}
 _bucket: list[set] = []  # the innermost recording: the fixture being set up, or the test
 _test: list[str] = []  # the running test's node id
+_cached_codes: set = set()  # the code of the package's cached functions (what a miss runs)
+_in_cached = [0]  # how many calls of them are running now
 
 
 def _on_line(code, line: int):
     if code.co_filename.startswith(_OURS):
-        _bucket[-1].add((code.co_filename[len(_ROOT) :], line))
+        where = (code.co_filename[len(_ROOT) :], line)
+        _bucket[-1].add(where)
+        if _in_cached[0]:  # run for whichever test missed the cache first: it stands for all
+            _record["cached"].add(where)
     return sys.monitoring.DISABLE
+
+
+def _on_start(code, offset: int):
+    if code in _cached_codes:
+        _in_cached[0] += 1
+        sys.monitoring.restart_events()  # the lines this test ran already fire again: marked
+
+
+def _on_end(code, offset: int, value):  # PY_RETURN's value, PY_UNWIND's exception
+    if code in _cached_codes:
+        _in_cached[0] = max(0, _in_cached[0] - 1)
+
+
+def _cached_functions():
+    """The code of every function of the package that ``functools.cache``/``lru_cache`` or
+    ``cached_property`` wraps, at module level or in a class (imported by then)."""
+    for module in list(sys.modules.values()):
+        if not (getattr(module, "__file__", None) or "").startswith(_OURS):
+            continue
+        for value in list(vars(module).values()):
+            members = list(vars(value).values()) if isinstance(value, type) else []
+            for member in [value, *members]:
+                member = getattr(member, "__func__", member)  # staticmethod, classmethod
+                if isinstance(member, functools.cached_property):
+                    member = member.func
+                elif hasattr(member, "cache_info"):
+                    member = getattr(member, "__wrapped__", None)
+                else:
+                    continue
+                code = getattr(member, "__code__", None)
+                if code is not None and code.co_filename.startswith(_OURS):
+                    yield code
 
 
 def _spawning(original):
@@ -174,8 +213,12 @@ def pytest_configure(config) -> None:
 
     tool = sys.monitoring.COVERAGE_ID
     sys.monitoring.use_tool_id(tool, "forage-mutation")
-    sys.monitoring.register_callback(tool, sys.monitoring.events.LINE, _on_line)
-    sys.monitoring.set_events(tool, sys.monitoring.events.LINE)
+    events = sys.monitoring.events
+    sys.monitoring.register_callback(tool, events.LINE, _on_line)
+    sys.monitoring.register_callback(tool, events.PY_START, _on_start)
+    sys.monitoring.register_callback(tool, events.PY_RETURN, _on_end)
+    sys.monitoring.register_callback(tool, events.PY_UNWIND, _on_end)  # a cached call raising
+    sys.monitoring.set_events(tool, events.LINE | events.PY_UNWIND)
     _bucket.append(_record["import"])
     subprocess.Popen.__init__ = _spawning(subprocess.Popen.__init__)
     start = multiprocessing.process.BaseProcess.start
@@ -192,6 +235,10 @@ def pytest_collection_finish(session) -> None:
         if path.name != "__main__.py":
             dotted = ".".join(path.relative_to(HERE).with_suffix("").parts)
             importlib.import_module(dotted.removesuffix(".__init__"))
+    tool, events = sys.monitoring.COVERAGE_ID, sys.monitoring.events
+    _cached_codes.update(_cached_functions())
+    for code in _cached_codes:
+        sys.monitoring.set_local_events(tool, code, events.PY_START | events.PY_RETURN)
 
 
 @pytest.hookimpl(wrapper=True)
@@ -201,6 +248,7 @@ def pytest_runtest_protocol(item, nextitem):
     lines: set = set()
     _bucket.append(lines)
     _test.append(item.nodeid)
+    _in_cached[0] = 0
     sys.monitoring.restart_events()
     try:
         return (yield)
@@ -233,7 +281,10 @@ def _save_record() -> None:
     otherwise still add lines while the record is read."""
     tool = sys.monitoring.COVERAGE_ID  # and before the interpreter's shutdown
     sys.monitoring.set_events(tool, 0)
-    sys.monitoring.register_callback(tool, sys.monitoring.events.LINE, None)
+    for code in _cached_codes:
+        sys.monitoring.set_local_events(tool, code, 0)
+    for event in ("LINE", "PY_START", "PY_RETURN", "PY_UNWIND"):
+        sys.monitoring.register_callback(tool, getattr(sys.monitoring.events, event), None)
     sys.monitoring.free_tool_id(tool)
     users: dict[str, set] = {}
     for test, seen in _record["tests"].items():
@@ -251,8 +302,12 @@ def _save_record() -> None:
     imported: dict[str, list[int]] = {}
     for file, line in _record["import"]:
         imported.setdefault(file, []).append(line)
+    cached: dict[str, list[int]] = {}
+    for file, line in _record["cached"]:
+        cached.setdefault(file, []).append(line)
     out = {
         "import": {f: sorted(v) for f, v in imported.items()},
+        "cached": {f: sorted(v) for f, v in cached.items()},
         "lines": {f: {str(k): sorted(v) for k, v in by.items()} for f, by in lines.items()},
         "spawns": sorted(_record["spawns"]),
     }
@@ -371,11 +426,13 @@ def _seen_run(function: ast.FunctionDef | ast.AsyncFunctionDef, ran: set[int]) -
 def covering_tests(name: str, lines: set[int], record: dict) -> tuple[list[str] | None, str]:
     """The tests that run a mutated line of ``name``, from the baseline's record, and why; None
     (run the whole group) where the record cannot say: a line that runs at import or outside
-    any function, in a cached function (its first caller's record would stand for all), or in a
+    any function, in a cached function or one that a cached call ran (its first caller's record
+    would stand for all), or in a
     function no test was seen to run as Python (compiled, or run in another process only)."""
     tree = ast.parse((HERE / "pristine" / name).read_text(encoding="utf-8"))
     ran = record["lines"].get(name, {})
     imported = set(record["import"].get(name, []))
+    under_cache = set(record.get("cached", {}).get(name, []))
     tests: set[str] = set()
     for line in sorted(lines):
         stmt, functions = _locate(tree, line)
@@ -393,6 +450,8 @@ def covering_tests(name: str, lines: set[int], record: dict) -> tuple[list[str] 
         header = _header(stmt)
         if any(k in imported for k in header):
             return None, f"line {line} runs at import"
+        if any(k in under_cache for k in header):
+            return None, f"line {line} runs in a cached function's call"
         tests.update(t for k in header for t in ran.get(str(k), ()))
     tests.update(record["spawns"])  # what their other processes run is not seen
     return sorted(tests), f"{len(tests)} tests run the mutated lines {sorted(lines)}"
