@@ -689,6 +689,16 @@ def test_a_panel_over_a_range_of_one_value_draws_at_its_left_edge() -> None:
     assert xs == {charts.LEFT}
 
 
+@pytest.mark.parametrize(
+    ("end", "label"), [(2.5, "2.5"), (7.0, "7"), (10.4, "10"), (99.5, "100"), (1234.0, "1,234")]
+)
+def test_an_axis_end_is_labelled_whole_from_10_up(end, label) -> None:
+    """An axis's end: whole numbers and every value from 10 up without decimals (thousands
+    grouped), a fraction of a small one to one decimal."""
+    svg = charts.panel(300, 120, np.array([0.0, end]), np.array([1.0, 2.0]), (0.0, end), "t", "red")
+    assert f'text-anchor="end">{label}</text>' in svg
+
+
 def test_a_chart_dots_each_panels_latest_value_and_every_run_while_few() -> None:
     """The step-by-step chart dots only each panel's latest value (its line has hundreds of
     points); the learning chart dots every finished run while there are at most 60."""

@@ -205,6 +205,12 @@ def test_the_local_view_shows_walls_pucks_robots_and_home_around_the_robot(tmp_p
     ]
     text.unwrapped.task.sim.swarm.carrying[:] = 1
     assert text.render().splitlines()[5] == "carrying a puck: robot_0, robot_1"
+    # every robot is marked by its number: three of them, each a row of the (robots, 2) pos
+    crowd = foraging_v0.env(map=str(arena), robots=3, pucks=1, render_mode="ansi")
+    crowd.reset(seed=0)
+    swarm = crowd.unwrapped.task.sim.swarm
+    shown = crowd.render().splitlines()[:5][::-1]  # the map's rows, z = 0 first
+    assert sorted(shown[z][x] for x, z in swarm.pos) == ["0", "1", "2"]
 
 
 def test_rgb_array_is_the_projects_renderer():

@@ -862,6 +862,8 @@ def test_range_checks_at_the_open_and_closed_ends_and_past_64_bits():
         ("epsilon", (0.0, 1.0), (-0.01, 1.01), r"in \[0, 1\]"),  # a probability (eq. 3)
         ("p_min", (0.0, 0.25), (-0.01, 0.26), r"in \[0, 0.25\]"),  # 4 p_min <= 1 (eqs. 9-12)
         ("beta", (0.01, 1.0), (0.0, 1.01), r"in \(0, 1\]"),  # a rate (eqs. 11-12)
+        ("rmax_c", (1, 10**6), (0, -1), "at least 1"),  # R-Max: one try may make a pair known
+        ("rmax_value", (0.0, 1e9), (-0.5,), "at least 0"),  # the optimistic Q: not below 0
     ],
 )
 def test_a_policys_probabilities_and_rates_are_taken_to_their_ends_and_no_further(
