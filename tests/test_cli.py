@@ -356,6 +356,8 @@ def test_sizes_read_as_a_person_reads_them():
         "2.5 TB",
         "7000.0 TB",
     ]
+    # each unit from its first whole one: a million bytes are 1.0 MB, not 1000.0 kB
+    assert [size(10**k) for k in (6, 9, 12)] == ["1.0 MB", "1.0 GB", "1.0 TB"]
 
 
 def test_reproduces_defaults_are_the_papers_protocol_as_the_readme_gives_it():
