@@ -212,6 +212,27 @@ def test_a_mutant_runs_the_tests_of_its_lines_or_its_whole_group_where_the_recor
     assert picked("return 2 * x", "return 3 * x") == ["test_large"]
 
 
+def test_a_groups_baseline_is_kept_only_for_the_same_sources_tests_and_tool(
+    recorded, tmp_path
+) -> None:
+    """A work folder's baseline of a group is run again when what its record depends on
+    changes: the sources, the group's tests, or this tool, which makes the record."""
+    work, _ = recorded
+    group = {"name": "mini", "modules": ["swarm_forage/*"], "tests": ["tests/test_mini.py"]}
+    first = load_tool(work)._fingerprint(group)
+    assert load_tool(work)._fingerprint(group) == first
+    other = tmp_path / "mutation.py"
+    other.write_text(TOOL.read_text(encoding="utf-8") + "\n# another way of recording\n")
+    assert load_tool(work, other)._fingerprint(group) != first
+    tests = work / "tests" / "test_mini.py"
+    kept = tests.read_text()
+    try:
+        tests.write_text(kept + "\n\ndef test_more():\n    assert mini.double(0) == 0\n")
+        assert load_tool(work)._fingerprint(group) != first
+    finally:
+        tests.write_text(kept)
+
+
 DIFF = """\
 --- mutation diff ---
 --- a/swarm_forage/model/mini.py

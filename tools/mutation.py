@@ -329,8 +329,10 @@ def _test_files(group: dict) -> list[Path]:
 
 
 def _fingerprint(group: dict) -> str:
-    """What a baseline of ``group`` depends on: its map entry, the sources and its tests."""
+    """What a baseline of ``group`` depends on: its map entry, the sources and its tests, and
+    this tool (what its record holds)."""
     h = hashlib.sha1(json.dumps(group, sort_keys=True).encode())
+    h.update(Path(__file__).read_bytes())
     for path in [*_sources(), *_test_files(group)]:
         h.update(str(path.relative_to(HERE)).encode())
         h.update(path.read_bytes())
@@ -427,8 +429,8 @@ def covering_tests(name: str, lines: set[int], record: dict) -> tuple[list[str] 
     """The tests that run a mutated line of ``name``, from the baseline's record, and why; None
     (run the whole group) where the record cannot say: a line that runs at import or outside
     any function, in a cached function or one that a cached call ran (its first caller's record
-    would stand for all), or in a
-    function no test was seen to run as Python (compiled, or run in another process only)."""
+    would stand for all), or in a function no test was seen to run as Python (compiled, or run
+    in another process only)."""
     tree = ast.parse((HERE / "pristine" / name).read_text(encoding="utf-8"))
     ran = record["lines"].get(name, {})
     imported = set(record["import"].get(name, []))
