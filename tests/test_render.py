@@ -251,6 +251,12 @@ def test_the_tabu_overlay_follows_the_capability(bench_sim):
         check_overlay("tabu", greedy)
     with pytest.raises(ValueError, match="unknown overlay 'heat'"):
         check_overlay("heat", fifo)
+    # a kind read at run time (the app's choice, a CLI argument) is compared as text
+    for kind in offered(fifo):
+        typed = "".join(list(kind))  # equal text, another object than the literal
+        assert typed == kind and typed is not kind
+        shown, literal = overlay(typed, bench_sim.sim, fifo), overlay(kind, bench_sim.sim, fifo)
+        assert getattr(shown, "label", None) == getattr(literal, "label", None)  # None: no overlay
 
 
 def test_a_scene_of_a_running_set_shows_its_tabu_list():
