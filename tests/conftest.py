@@ -103,6 +103,15 @@ class Bench:
         return as_move(self._out.move)
 
 
+def read_at_run_time(text: str) -> str:
+    """``text`` as a value read at run time (a CLI argument, a widget's choice, a file): equal
+    text, but another object than the literal, which CPython interns: for tests that a name is
+    compared as text, never by identity."""
+    read = "".join(list(text))
+    assert read == text and read is not text
+    return read
+
+
 class Clock:
     """``time`` for a module that reads only ``time.perf_counter``: a clock of the test's own,
     which moves only when the test moves it (``now``), so timings are exact, not measured."""

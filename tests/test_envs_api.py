@@ -28,6 +28,7 @@ from swarm_forage.envs.single import SingleRobotEnv
 from swarm_forage.errors import UsageError
 from swarm_forage.model.state import ROUND
 from swarm_forage.visualization.render import Renderer
+from tests.conftest import read_at_run_time
 
 MODES = [
     {"observation": "state"},
@@ -423,9 +424,7 @@ def test_every_environment_renders_each_mode_alike(make, capsys):
     given as text read at run time (equal to the name, another object): compared as text."""
     shown = {}
     for mode in ("rgb_array", "ansi", "human"):
-        read = "".join(list(mode))
-        assert read == mode and read is not mode
-        env = make(render_mode=read, max_cycles=50)
+        env = make(render_mode=read_at_run_time(mode), max_cycles=50)
         env.reset(seed=3)
         shown[mode] = env.render()
         task = (env.aec if isinstance(env, SingleRobotEnv) else env).task
@@ -454,7 +453,7 @@ def test_only_human_mode_prints_and_it_prints_the_map_at_reset(make, capsys):
     """render_mode="human" shows the text map as reset starts an episode (Gymnasium's rule:
     human rendering happens in reset and step, unasked); the other modes print nothing. A mode
     read at run time (a config file's, not the interned literal) is the same mode."""
-    for mode in (None, "rgb_array", "ansi", "human", "".join(["hu", "man"])):
+    for mode in (None, "rgb_array", "ansi", "human", read_at_run_time("human")):
         env = make(render_mode=mode, max_cycles=50)
         capsys.readouterr()
         env.reset(seed=3)
@@ -467,7 +466,7 @@ def test_only_human_mode_prints_and_it_prints_the_map_at_reset(make, capsys):
             assert printed == "", mode
 
 
-@pytest.mark.parametrize("human", ["human", "".join(["hu", "man"])], ids=["literal", "read"])
+@pytest.mark.parametrize("human", ["human", read_at_run_time("human")], ids=["literal", "read"])
 def test_human_mode_prints_the_map_once_a_round_after_its_last_robot(capsys, human):
     """Stepping in human mode shows the arena as each round closes: the AEC env after the
     round's last robot (not after each robot), the parallel env after each of its rounds."""

@@ -24,6 +24,7 @@ from swarm_forage.visualization.render import (
     Renderer,
 )
 from swarm_forage.visualization.scene import Scene, View, card_lines, read
+from tests.conftest import read_at_run_time
 
 
 def small_world():
@@ -253,8 +254,7 @@ def test_the_tabu_overlay_follows_the_capability(bench_sim):
         check_overlay("heat", fifo)
     # a kind read at run time (the app's choice, a CLI argument) is compared as text
     for kind in offered(fifo):
-        typed = "".join(list(kind))  # equal text, another object than the literal
-        assert typed == kind and typed is not kind
+        typed = read_at_run_time(kind)
         shown, literal = overlay(typed, bench_sim.sim, fifo), overlay(kind, bench_sim.sim, fifo)
         assert getattr(shown, "label", None) == getattr(literal, "label", None)  # None: no overlay
 

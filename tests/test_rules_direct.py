@@ -55,7 +55,7 @@ from swarm_forage.model.state import (
     Robot,
     Sight,
 )
-from tests.conftest import Bench
+from tests.conftest import Bench, read_at_run_time
 
 # Rewards all different, and none of them the paper's: a term used in the wrong place shows.
 REWARDS = {
@@ -1004,7 +1004,7 @@ def test_repulsion_reaches_a_distant_robot_within_a_long_reach():
 
 
 def test_repulsion_scope_is_read_by_value_not_identity():
-    scope = "".join(["search", "ing"])  # equal to "searching", but another string object
+    scope = read_at_run_time("searching")
     assert Bench(robots=2, repulsion_scope=scope).sim.physics.repulsion_searching_only
     assert not Bench(robots=2, repulsion_scope="all").sim.physics.repulsion_searching_only
 

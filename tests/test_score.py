@@ -32,7 +32,7 @@ from swarm_forage.experiments.score import (
     world_columns,
 )
 from swarm_forage.model.metrics import METRICS, SET_METRICS, metric_names
-from tests.conftest import budget
+from tests.conftest import budget, read_at_run_time
 from tests.test_sweeps import one_line_error
 
 # Reference: A collects most pucks, C fewest; A collides most, C least.
@@ -784,8 +784,8 @@ def test_a_claims_leader_is_judged_against_the_other_policies_not_itself():
         "random": pd.DataFrame({"pucks_home": [3.0, 3.5, 2.5, 3.2]}),
     }
     reference = pd.DataFrame({"pucks_home": [2.8, 1.0]}, index=["greedy", "random"])
-    named = "".join(["gree", "dy"])  # equal to "greedy", another object
-    assert named == "greedy" and named is not next(iter(per_set))
+    named = read_at_run_time("greedy")
+    assert named is not next(iter(per_set))
     claim = Finding("pucks_home", named, True)
     row = _judge(per_set, reference, list(per_set), [claim], {"pucks_home": "pucks_home"}, 0.05)
     assert row[f"held_{claim.key}"] and row["findings_held"] == 1

@@ -299,19 +299,21 @@ def _save_record() -> None:
     for key, ran in _record["fixtures"].items():
         for file, line in ran:
             lines.setdefault(file, {}).setdefault(line, set()).update(users.get(key, ()))
-    imported: dict[str, list[int]] = {}
-    for file, line in _record["import"]:
-        imported.setdefault(file, []).append(line)
-    cached: dict[str, list[int]] = {}
-    for file, line in _record["cached"]:
-        cached.setdefault(file, []).append(line)
     out = {
-        "import": {f: sorted(v) for f, v in imported.items()},
-        "cached": {f: sorted(v) for f, v in cached.items()},
+        "import": _by_file(_record["import"]),
+        "cached": _by_file(_record["cached"]),
         "lines": {f: {str(k): sorted(v) for k, v in by.items()} for f, by in lines.items()},
         "spawns": sorted(_record["spawns"]),
     }
     Path(RECORDING).write_text(json.dumps(out))
+
+
+def _by_file(seen: set[tuple[str, int]]) -> dict[str, list[int]]:
+    """(file, line) pairs as each file's sorted lines."""
+    lines: dict[str, list[int]] = {}
+    for file, line in sorted(seen):
+        lines.setdefault(file, []).append(line)
+    return lines
 
 
 def _test_files(group: dict) -> list[Path]:
