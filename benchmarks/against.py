@@ -16,6 +16,7 @@ two trees must give the same runs, or the comparison means nothing. A benchmark,
 from __future__ import annotations
 
 import argparse
+import contextlib
 import itertools
 import json
 import os
@@ -25,6 +26,8 @@ import sys
 import tempfile
 import textwrap
 from pathlib import Path
+
+from worktrees import checked_out
 
 ROOT = Path(__file__).resolve().parent.parent
 SPEEDS = {  # what the workers time: title, unit, its scale
@@ -125,93 +128,76 @@ def main() -> None:
     args = parser.parse_args()
     from swarm_forage.agents.policies import PAPER_POLICIES
 
-    with tempfile.TemporaryDirectory() as tmp:
-        tree = Path(tmp) / "before"
-        subprocess.run(
-            ["git", "-C", str(ROOT), "worktree", "add", "--detach", str(tree), args.revision],
-            check=True,
-            capture_output=True,
-        )
+    with tempfile.TemporaryDirectory() as tmp, contextlib.ExitStack() as stack:
+        tree = stack.enter_context(checked_out(args.revision, Path(tmp) / "before"))
         other = Path(tmp) / "after"
         if args.versus:
-            subprocess.run(
-                ["git", "-C", str(ROOT), "worktree", "add", "--detach", str(other), args.versus],
-                check=True,
-                capture_output=True,
+            stack.enter_context(checked_out(args.versus, other))
+        readable(tree, args.revision)
+        if args.versus:
+            readable(other, args.versus)
+        mine = other if args.versus else ROOT
+        caches = Path(tmp) / "cache-before", Path(tmp) / "cache-after"
+        before, after = worker(tree, caches[0]), worker(mine, caches[1])
+        label = args.versus or "this tree"
+        policies = args.policies or PAPER_POLICIES
+
+        def measured(what: str, policy: str) -> tuple[list[float], list[float]]:
+            old, new = [], []
+            for _ in range(1 if what == "compile" else args.rounds):
+                a = ask(before, what, policy, args.repeats)
+                b = ask(after, what, policy, args.repeats)
+                for answer, own, name in ((a, tree, args.revision), (b, mine, label)):
+                    if not Path(answer["source"]).resolve().is_relative_to(own.resolve()):
+                        raise SystemExit(f"{name}'s worker ran {answer['source']}")
+                if a["check"] != b["check"]:
+                    raise SystemExit(f"{policy}: the two trees give different runs")
+                key = "seconds" if what == "compile" else "rate"
+                old.append(a[key])
+                new.append(b[key])
+            return old, new
+
+        print("cold compile (kernel and Mesa model, empty numba cache), in policy order")
+        print(f"| policy | {args.revision} | {label} |\n|---|---|---|")
+        totals = [0.0, 0.0]
+        for policy in policies:
+            (old,), (new,) = measured("compile", policy)
+            totals = [totals[0] + old, totals[1] + new]
+            print(f"| {policy} | {old:.1f} s | {new:.1f} s |", flush=True)
+        print(f"| **all** | **{totals[0]:.0f} s** | **{totals[1]:.0f} s** |\n")
+        # The speed of one process's compiled code varies by up to a third from process to
+        # process (where its code lands in memory), more than most changes: each tree's
+        # speed is the median over --processes fresh workers of each worker's best.
+        speeds = {key: ([], []) for key in itertools.product(SPEEDS, policies)}
+        for k in range(args.processes):
+            if k:
+                for proc in (before, after):
+                    proc.stdin.close()
+                    proc.wait()
+                before, after = worker(tree, caches[0]), worker(mine, caches[1])
+            for what, policy in speeds:
+                old, new = measured(what, policy)
+                speeds[what, policy][0].append(max(old))
+                speeds[what, policy][1].append(max(new))
+        for what, (title, unit, scale) in SPEEDS.items():
+            print(
+                f"{title}, best of {args.repeats} x {args.rounds} in each of "
+                f"{args.processes} processes a tree, their median; interleaved"
             )
-        try:
-            readable(tree, args.revision)
-            if args.versus:
-                readable(other, args.versus)
-            mine = other if args.versus else ROOT
-            caches = Path(tmp) / "cache-before", Path(tmp) / "cache-after"
-            before, after = worker(tree, caches[0]), worker(mine, caches[1])
-            label = args.versus or "this tree"
-            policies = args.policies or PAPER_POLICIES
-
-            def measured(what: str, policy: str) -> tuple[list[float], list[float]]:
-                old, new = [], []
-                for _ in range(1 if what == "compile" else args.rounds):
-                    a = ask(before, what, policy, args.repeats)
-                    b = ask(after, what, policy, args.repeats)
-                    for answer, own, name in ((a, tree, args.revision), (b, mine, label)):
-                        if not Path(answer["source"]).resolve().is_relative_to(own.resolve()):
-                            raise SystemExit(f"{name}'s worker ran {answer['source']}")
-                    if a["check"] != b["check"]:
-                        raise SystemExit(f"{policy}: the two trees give different runs")
-                    key = "seconds" if what == "compile" else "rate"
-                    old.append(a[key])
-                    new.append(b[key])
-                return old, new
-
-            print("cold compile (kernel and Mesa model, empty numba cache), in policy order")
-            print(f"| policy | {args.revision} | {label} |\n|---|---|---|")
-            totals = [0.0, 0.0]
+            print(f"| policy | {args.revision} | {label} | change |\n|---|---|---|---|")
+            changes = []
             for policy in policies:
-                (old,), (new,) = measured("compile", policy)
-                totals = [totals[0] + old, totals[1] + new]
-                print(f"| {policy} | {old:.1f} s | {new:.1f} s |", flush=True)
-            print(f"| **all** | **{totals[0]:.0f} s** | **{totals[1]:.0f} s** |\n")
-            # The speed of one process's compiled code varies by up to a third from process to
-            # process (where its code lands in memory), more than most changes: each tree's
-            # speed is the median over --processes fresh workers of each worker's best.
-            speeds = {key: ([], []) for key in itertools.product(SPEEDS, policies)}
-            for k in range(args.processes):
-                if k:
-                    for proc in (before, after):
-                        proc.stdin.close()
-                        proc.wait()
-                    before, after = worker(tree, caches[0]), worker(mine, caches[1])
-                for what, policy in speeds:
-                    old, new = measured(what, policy)
-                    speeds[what, policy][0].append(max(old))
-                    speeds[what, policy][1].append(max(new))
-            for what, (title, unit, scale) in SPEEDS.items():
+                old, new = (statistics.median(v) for v in speeds[what, policy])
+                changes.append(new / old - 1)
                 print(
-                    f"{title}, best of {args.repeats} x {args.rounds} in each of "
-                    f"{args.processes} processes a tree, their median; interleaved"
+                    f"| {policy} | {old / scale:.2f} {unit} | {new / scale:.2f} {unit} "
+                    f"| {changes[-1]:+.1%} |",
+                    flush=True,
                 )
-                print(f"| policy | {args.revision} | {label} | change |\n|---|---|---|---|")
-                changes = []
-                for policy in policies:
-                    old, new = (statistics.median(v) for v in speeds[what, policy])
-                    changes.append(new / old - 1)
-                    print(
-                        f"| {policy} | {old / scale:.2f} {unit} | {new / scale:.2f} {unit} "
-                        f"| {changes[-1]:+.1%} |",
-                        flush=True,
-                    )
-                print(f"| **median** | | | **{statistics.median(changes):+.1%}** |\n")
-            for proc in (before, after):
-                proc.stdin.close()
-                proc.wait()
-        finally:
-            for folder in (tree, other):
-                subprocess.run(
-                    ["git", "-C", str(ROOT), "worktree", "remove", "--force", str(folder)],
-                    check=False,
-                    capture_output=True,
-                )
+            print(f"| **median** | | | **{statistics.median(changes):+.1%}** |\n")
+        for proc in (before, after):
+            proc.stdin.close()
+            proc.wait()
 
 
 if __name__ == "__main__":

@@ -17,6 +17,7 @@ valgrind (``apt-get install valgrind``). A benchmark, not a test.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import re
@@ -26,6 +27,8 @@ import sys
 import tempfile
 import textwrap
 from pathlib import Path
+
+from worktrees import checked_out
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -140,36 +143,23 @@ def main() -> None:
         raise SystemExit("benchmarks/instructions.py needs valgrind: apt-get install valgrind")
     from swarm_forage.agents.policies import PAPER_POLICIES
 
-    with tempfile.TemporaryDirectory() as tmp:
+    with tempfile.TemporaryDirectory() as tmp, contextlib.ExitStack() as stack:
         trees = [("this tree", ROOT)]
         if args.against:
-            other = Path(tmp) / "before"
-            subprocess.run(
-                ["git", "-C", str(ROOT), "worktree", "add", "--detach", str(other), args.against],
-                check=True,
-                capture_output=True,
-            )
+            other = stack.enter_context(checked_out(args.against, Path(tmp) / "before"))
             trees.insert(0, (args.against, other))
-        try:
-            print("instructions per robot-step: compiled code + numpy's bit generator")
-            print("| policy | " + " | ".join(name for name, _ in trees) + " |")
-            print("|---|" + "---|" * len(trees))
-            for policy in args.policies or PAPER_POLICIES:
-                results = [
-                    count(tree, policy, Path(tmp) / f"cache-{k}", Path(tmp))
-                    for k, (_, tree) in enumerate(trees)
-                ]
-                if any(r["check"] != results[0]["check"] for r in results):
-                    raise SystemExit(f"{policy}: the trees give different runs")
-                cells = [f"{r['compiled']:.0f} + {r['bits']:.0f}" for r in results]
-                print(f"| {policy} | " + " | ".join(cells) + " |", flush=True)
-        finally:
-            if args.against:
-                subprocess.run(
-                    ["git", "-C", str(ROOT), "worktree", "remove", "--force", str(other)],
-                    check=False,
-                    capture_output=True,
-                )
+        print("instructions per robot-step: compiled code + numpy's bit generator")
+        print("| policy | " + " | ".join(name for name, _ in trees) + " |")
+        print("|---|" + "---|" * len(trees))
+        for policy in args.policies or PAPER_POLICIES:
+            results = [
+                count(tree, policy, Path(tmp) / f"cache-{k}", Path(tmp))
+                for k, (_, tree) in enumerate(trees)
+            ]
+            if any(r["check"] != results[0]["check"] for r in results):
+                raise SystemExit(f"{policy}: the trees give different runs")
+            cells = [f"{r['compiled']:.0f} + {r['bits']:.0f}" for r in results]
+            print(f"| {policy} | " + " | ".join(cells) + " |", flush=True)
 
 
 if __name__ == "__main__":

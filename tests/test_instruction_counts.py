@@ -5,10 +5,16 @@ from __future__ import annotations
 import importlib.util
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def _benchmark():
+@pytest.fixture
+def instructions(monkeypatch: pytest.MonkeyPatch):
+    """benchmarks/instructions.py as ``python benchmarks/instructions.py`` loads it: its
+    folder first on the path, where its sibling ``worktrees`` lies."""
+    monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
     spec = importlib.util.spec_from_file_location(
         "instructions", ROOT / "benchmarks" / "instructions.py"
     )
@@ -42,17 +48,21 @@ fn=(3) elsewhere
 """
 
 
-def test_the_compiled_range_and_the_bit_generator_are_counted_apart(tmp_path: Path) -> None:
+def test_the_compiled_range_and_the_bit_generator_are_counted_apart(
+    instructions, tmp_path: Path
+) -> None:
     profile = tmp_path / "callgrind.out"
     profile.write_text(PROFILE)
-    compiled, bits = _benchmark().counted(profile, 0x1000, 0x2000)
+    compiled, bits = instructions.counted(profile, 0x1000, 0x2000)
     # 0x1000: 5 + 19, 0x1004: 7, 0x1006: 3, 0x1010: 17; the call's 1000 is the callee's
     assert compiled == 5 + 7 + 3 + 17 + 19
     assert bits == 11 + 13
 
 
-def test_an_address_outside_the_range_is_not_the_compiled_code(tmp_path: Path) -> None:
+def test_an_address_outside_the_range_is_not_the_compiled_code(
+    instructions, tmp_path: Path
+) -> None:
     profile = tmp_path / "callgrind.out"
     profile.write_text(PROFILE)
-    compiled, _ = _benchmark().counted(profile, 0x1001, 0x1010)
+    compiled, _ = instructions.counted(profile, 0x1001, 0x1010)
     assert compiled == 7 + 3
