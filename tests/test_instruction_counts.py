@@ -48,21 +48,20 @@ fn=(3) elsewhere
 """
 
 
-def test_the_compiled_range_and_the_bit_generator_are_counted_apart(
-    instructions, tmp_path: Path
-) -> None:
-    profile = tmp_path / "callgrind.out"
-    profile.write_text(PROFILE)
+@pytest.fixture
+def profile(tmp_path: Path) -> Path:
+    written = tmp_path / "callgrind.out"
+    written.write_text(PROFILE)
+    return written
+
+
+def test_the_compiled_range_and_the_bit_generator_are_counted_apart(instructions, profile) -> None:
     compiled, bits = instructions.counted(profile, 0x1000, 0x2000)
     # 0x1000: 5 + 19, 0x1004: 7, 0x1006: 3, 0x1010: 17; the call's 1000 is the callee's
     assert compiled == 5 + 7 + 3 + 17 + 19
     assert bits == 11 + 13
 
 
-def test_an_address_outside_the_range_is_not_the_compiled_code(
-    instructions, tmp_path: Path
-) -> None:
-    profile = tmp_path / "callgrind.out"
-    profile.write_text(PROFILE)
+def test_an_address_outside_the_range_is_not_the_compiled_code(instructions, profile) -> None:
     compiled, _ = instructions.counted(profile, 0x1001, 0x1010)
     assert compiled == 7 + 3
