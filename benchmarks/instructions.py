@@ -118,7 +118,10 @@ def count(tree: Path, policy: str, cache: Path, out: Path) -> dict:
         cwd=tree,
         env=env,
     )
-    where = json.loads(proc.stdout.readline())
+    line = proc.stdout.readline()
+    if not line:
+        raise SystemExit(f"{policy}: the worker under valgrind died ({tree})")
+    where = json.loads(line)
 
     def instrument(state: str) -> None:
         subprocess.run(["callgrind_control", "-i", state, str(proc.pid)], capture_output=True)
