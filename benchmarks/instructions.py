@@ -36,7 +36,7 @@ WORKER = textwrap.dedent(
     """
     import json, sys
     from pathlib import Path
-    tree, policy, cache = Path(sys.argv[1]), sys.argv[2], sys.argv[3]
+    tree, policy, mode = Path(sys.argv[1]), sys.argv[2], sys.argv[3]
     sys.path.insert(0, str(tree))  # the tree's own package, as in benchmarks/against.py
     from swarm_forage.model.kernel import simulate_set
     from swarm_forage.model.scenario import ForagingScenario
@@ -45,7 +45,7 @@ WORKER = textwrap.dedent(
     except ImportError:  # before model/engine.py (45b760b)
         from swarm_forage.model.kernel import engine
     simulate_set(ForagingScenario(policy=policy, runs=1, steps_per_run=10), 0)
-    if sys.argv[4] == "compile":
+    if mode == "compile":
         sys.exit(0)
     (compiled,) = engine(policy).advance.overloads.values()
     start = compiled.library.get_pointer_to_function(compiled.fndesc.llvm_func_name)
@@ -53,6 +53,8 @@ WORKER = textwrap.dedent(
         low, high = (int(v, 16) for v in line.split()[0].split("-"))
         if low <= start < high:
             break
+    else:
+        sys.exit("the compiled engine is in no mapping of /proc/self/maps")
     scenario = ForagingScenario(policy=policy, runs=5)
     print(json.dumps({"low": low, "high": high}), flush=True)
     sys.stdin.readline()  # instrumentation is on
@@ -105,7 +107,7 @@ def counted(profile: Path, low: int, high: int) -> tuple[int, int]:
 def count(tree: Path, policy: str, cache: Path, out: Path) -> dict:
     """Instructions per robot-step of ``policy``'s set in ``tree``."""
     env = {**os.environ, "PYTHONDONTWRITEBYTECODE": "1", "NUMBA_CACHE_DIR": str(cache)}
-    command = [sys.executable, "-c", WORKER, str(tree), policy, str(cache)]
+    command = [sys.executable, "-c", WORKER, str(tree), policy]
     subprocess.run([*command, "compile"], check=True, cwd=tree, env=env)
     profile = out / f"callgrind.{policy}.{tree.name}"
     valgrind = ["valgrind", "--tool=callgrind", "--instr-atstart=no", "--dump-instr=yes"]
