@@ -121,50 +121,66 @@ def check_count(value: int, flag: str) -> int:
     return value
 
 
-def compiled(policy: str, engine: str = "kernel") -> bool:
-    """Is ``policy``'s code for ``engine`` in numba's on-disk cache already?
+def compiled(item: str | ForagingScenario, engine: str = "kernel") -> bool:
+    """Is the code ``engine`` runs ``item``'s sets on (a policy's name: its default scenario)
+    in numba's on-disk cache already?
 
-    Asked of the dispatcher both engines run (``Engine.advance``: the answer is the same for
-    either ``engine``), whose cache index numba writes once it has compiled it. True where
-    nothing compiles (``NUMBA_DISABLE_JIT``) or the question cannot be asked of this numba.
+    Asked of the dispatcher that engine runs (``Engine.advance``), whose cache index numba
+    writes once it has compiled it. True where nothing compiles (``NUMBA_DISABLE_JIT``) or the
+    question cannot be asked of this numba.
     """
-    from swarm_forage.model.engine import engine as compile_engine
-
-    dispatcher = compile_engine(policy).advance
     try:
-        return bool(dispatcher._cache._cache_file._load_index())
+        return bool(_advance(_tiny(item), engine)._cache._cache_file._load_index())
     except AttributeError:
         return True
 
 
 def warm_up(
-    policies: Iterable[str], engine: str = "kernel", say: bool = False, here: bool = True
+    items: Iterable[str | ForagingScenario],
+    engine: str = "kernel",
+    say: bool = False,
+    here: bool = True,
 ) -> None:
-    """Compile the code for ``engine`` of each policy that numba has not cached yet; with
-    ``here``, load the cached ones into this process too.
+    """Compile the code ``engine`` runs each item's sets on (a policy's name: its default
+    scenario) that numba has not cached yet; with ``here``, load the cached code into this
+    process too.
 
     The paper's nine policies share one compiled engine (``model.engine``), so one compile
     serves all nine; a policy registered from your own code has its own, and so has each of
-    the nine with ``SWARM_FORAGE_ENGINES=per-policy``. With ``say``, each compile gets a line
-    on stderr (seconds, once), so that a progress bar started afterwards times only the work.
+    the nine with ``SWARM_FORAGE_ENGINES=per-policy`` (and there the kernel's, for each set of
+    readings R4-R6 the items have). With ``say``, each compile gets a line on stderr (seconds,
+    once), so that a progress bar started afterwards times only the work.
     """
-    from swarm_forage.model.engine import engine as compile_engine
     from swarm_forage.model.engine import shares_engine
 
     seen: set[int] = set()  # engines met already, by their compiled entry's identity
-    for name in dict.fromkeys(policies):
-        unit = id(compile_engine(name).advance)
+    for item in items:
+        tiny = _tiny(item)
+        unit = id(_advance(tiny, engine))
         if unit in seen:
             continue
         seen.add(unit)
-        if not compiled(name, engine):
+        if not compiled(tiny, engine):
+            name = tiny.policy
             what = "the paper's nine policies" if shares_engine(name) else f"policy {name}"
             _say(say, f"compiling the {engine} code of {what}, first use only ...", end="")
             start = time.perf_counter()
-            _tiny_set(name, engine)
+            _tiny_set(tiny, engine)
             _say(say, f" {time.perf_counter() - start:.0f} s")
         elif here:
-            _tiny_set(name, engine)
+            _tiny_set(tiny, engine)
+
+
+def compile_kinds(tasks: Iterable[SetTask]) -> list[ForagingScenario]:
+    """One scenario for each kind of compiled code ``tasks`` run on: a policy and its readings
+    R4-R6 (``warm_up``'s items, a scenario made for the first task of each kind only)."""
+    from swarm_forage.model.setup import READING_PARAMETERS
+
+    kinds: dict[tuple, SetTask] = {}
+    for task in tasks:
+        kind = tuple(task.params.get(name) for name in ("policy", *READING_PARAMETERS))
+        kinds.setdefault(kind, task)
+    return [task.scenario() for task in kinds.values()]
 
 
 def _say(say: bool, text: str, end: str = "\n") -> None:
@@ -172,9 +188,30 @@ def _say(say: bool, text: str, end: str = "\n") -> None:
         print(text, end=end, file=sys.stderr, flush=True)
 
 
-def _tiny_set(policy: str, engine: str) -> None:
-    scenario = ForagingScenario(policy=policy, runs=1, steps_per_run=1)
-    for _ in open_set(scenario, 0, engine).chunks():
+def _tiny(item: str | ForagingScenario) -> ForagingScenario:
+    """A set of one step that runs on the code ``item``'s sets run on: its policy, and its
+    readings R4-R6, which a kernel engine compiles in (``model.setup.READING_PARAMETERS``)."""
+    from swarm_forage.model.setup import READING_PARAMETERS
+
+    if isinstance(item, str):
+        return ForagingScenario(policy=item, runs=1, steps_per_run=1)
+    kept = {name: getattr(item, name) for name in READING_PARAMETERS}
+    return ForagingScenario(policy=item.policy, runs=1, steps_per_run=1, **kept)
+
+
+def _advance(tiny: ForagingScenario, engine: str) -> Any:
+    """The compiled ``advance`` that ``engine`` runs ``tiny``'s sets on."""
+    from swarm_forage.model.engine import engine as compile_engine
+    from swarm_forage.model.engine import kernel_engine
+    from swarm_forage.model.setup import readings
+
+    if engine == "kernel":
+        return kernel_engine(tiny.policy, readings(tiny)).advance
+    return compile_engine(tiny.policy).advance
+
+
+def _tiny_set(tiny: ForagingScenario, engine: str) -> None:
+    for _ in open_set(tiny, 0, engine).chunks():
         pass
 
 
@@ -198,14 +235,14 @@ def run_tasks[T, R](
     fn: Callable[[T], R] = run_task,
     workers: int = 1,
     progress: Callable[[int], None] | None = None,
-    warm: Iterable[str] = (),
+    warm: Iterable[str | ForagingScenario] = (),
 ) -> Iterator[tuple[T, R]]:
     """``fn`` over ``items``, yielding ``(item, result)`` as each finishes.
 
-    ``workers`` > 1 uses that many processes (``spawn``; each loads the compiled kernels of the
-    policies in ``warm`` from numba's cache, compiled here first). At most two items per worker
-    are in flight, so items start in the order given: an interrupted batch has covered the
-    first ones. ``progress(1)`` is called after every item.
+    ``workers`` > 1 uses that many processes (``spawn``; each loads the compiled code that
+    ``warm``'s items run on from numba's cache, compiled here first: ``warm_up``). At most two
+    items per worker are in flight, so items start in the order given: an interrupted batch
+    has covered the first ones. ``progress(1)`` is called after every item.
     """
     if workers <= 1 or len(items) <= 1:
         for item in items:

@@ -112,7 +112,7 @@ def stream_set(
     from tqdm.auto import tqdm
 
     finished = Finished() if finished is None else finished
-    warm_up([scenario.policy], task.engine, say=True)  # before the bar: it times the work
+    warm_up([scenario], task.engine, say=True)  # before the bar: it times the work
     runs = task.params["runs"]
     head = tail = pd.DataFrame()
     with (

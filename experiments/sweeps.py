@@ -30,6 +30,7 @@ from swarm_forage.errors import UsageError
 from swarm_forage.experiments.output import prepare_out, write_atomic
 from swarm_forage.experiments.protocol import (
     SetTask,
+    compile_kinds,
     default_workers,
     run_task,
     run_tasks,
@@ -95,7 +96,7 @@ def execute_planned(p: Planned) -> Result:
 
 def run_local(planned: list[Planned], workers: int) -> Iterator[tuple[Planned, Result]]:
     """Run tasks here (``workers`` = 1) or in a pool of processes, yielding as they finish."""
-    kernel = [p.task.params["policy"] for p in planned if p.task.engine == "kernel"]
+    kernel = compile_kinds(p.task for p in planned if p.task.engine == "kernel")
     return run_tasks(planned, fn=execute_planned, workers=workers, warm=kernel)
 
 
@@ -201,8 +202,8 @@ def run_planned(
     here = client is None and (workers <= 1 or len(todo) <= 1)
     if client is None:  # compile first, saying so, so that the bar's rate and ETA are the work's
         for engine in dict.fromkeys(p.task.engine for p in todo):
-            policies = [p.task.params["policy"] for p in todo if p.task.engine == engine]
-            warm_up(policies, engine, say=True, here=here)
+            kinds = compile_kinds(p.task for p in todo if p.task.engine == engine)
+            warm_up(kinds, engine, say=True, here=here)
     results = None if here else run_dask(todo, client) if client else run_local(todo, workers)
     bar = tqdm(
         total=total,

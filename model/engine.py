@@ -13,6 +13,8 @@ drivers, and for all of the paper's nine policies together, whose rules sit behi
 ``params.policy`` (``PaperParams``; a well-predicted branch a decision). A policy registered
 from your own code gets an engine of its own, the same templates bound to it alone. numba
 caches them on disk: the first compile takes about half a minute, later processes load it.
+With ``SWARM_FORAGE_ENGINES=per-policy`` the batch kernel runs a ``kernel_engine`` instead: one
+policy's, for the kernel alone, a set's readings compiled in as constants.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ import os
 from collections import namedtuple
 from dataclasses import dataclass
 from functools import cache, partial
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -111,7 +113,7 @@ def play_round(sim, params, rng, only, move):
     """
     swarm = sim.swarm
     order = swarm.order
-    alone = only >= 0
+    alone = TURNS and only >= 0
     n = 1 if alone else order.shape[0]
     # Q-tables beyond the caches: fetch the next robot's rows while this one steps
     large = not alone and swarm.q.size > 1 << 20
@@ -188,7 +190,7 @@ def advance(sim, params, out, handle):
     if command == MEASURE:
         measure(sim, out.metrics[0])
         return 0
-    turn = command == TURN
+    turn = TURNS and command == TURN
     clock = sim.floor.clock
     room = EVENTS_PER_ROBOT_STEP * sim.swarm.pos.shape[0]
     capacity = sim.log.rows.shape[0]
@@ -263,6 +265,26 @@ def close_round(sim):
 
 
 robot_step = policy_start_set = policy_start_run = write_metrics = rules._unbound
+# Does advance take the Mesa model's turns? False in a kernel engine (``kernel_engine``), whose
+# step loop then holds no trace of them.
+TURNS = True
+
+
+class Readings(NamedTuple):
+    """A set's readings R4-R6 as its step tests them (``model.setup.readings``), which a
+    kernel engine (``kernel_engine``) compiles in as constants."""
+
+    pays_in_mode: bool  # R4, rules.pays_in_mode
+    learns_repelled: bool  # R5, rules.learns_repelled
+    chooses_free_only: bool  # R6, rules.chooses_free_only
+
+
+def reading_fixed(record):
+    """A reading bound as a constant (``READING``, by ``_compiled``): the record is not read."""
+    return READING
+
+
+READING = False
 
 
 # --- one compiled engine for the paper's nine policies -----------------------------------------
@@ -384,20 +406,27 @@ class Engine:
 
 
 #: What ``SWARM_FORAGE_ENGINES`` may say: ``shared`` (the default) compiles the paper's nine as
-#: one engine, ``per-policy`` each on its own: about 10 s more compiling per policy, for a
-#: kernel a few per cent faster on the cheapest policies (README, Speed). The results are the
-#: same.
+#: one engine for both drivers. ``per-policy`` compiles each policy on its own, and the batch
+#: kernel's apart from the Mesa model's: for the kernel alone (no Mesa turn in its loop) and with
+#: the set's readings R4-R6 as constants, each policy and set of readings a compile of its own
+#: (54 s for the nine from an empty cache, against 22 s), for a kernel 10% faster in the median
+#: (README, Speed). The results are the same.
 ENGINE_CHOICES = ("shared", "per-policy")
 
 
-def shares_engine(policy: type[Policy] | str) -> bool:
-    """Does ``policy`` run on the paper's shared engine (here, with ``SWARM_FORAGE_ENGINES``)?"""
+def engine_choice() -> str:
+    """``SWARM_FORAGE_ENGINES``'s value (``ENGINE_CHOICES``; ``shared`` when unset)."""
     choice = os.environ.get("SWARM_FORAGE_ENGINES", "shared")
     if choice not in ENGINE_CHOICES:
         raise ValueError(
             f"SWARM_FORAGE_ENGINES={choice!r} is not one of {', '.join(ENGINE_CHOICES)}"
         )
-    return choice == "shared" and get_policy(policy) in _PAPER
+    return choice
+
+
+def shares_engine(policy: type[Policy] | str) -> bool:
+    """Does ``policy`` run on the paper's shared engine (here, with ``SWARM_FORAGE_ENGINES``)?"""
+    return engine_choice() == "shared" and get_policy(policy) in _PAPER
 
 
 def engine(policy: type[Policy] | str) -> Engine:
@@ -407,21 +436,49 @@ def engine(policy: type[Policy] | str) -> Engine:
     ``SWARM_FORAGE_ENGINES=per-policy``; a policy of your own gets its own.
     """
     metrics = tuple((m.name, m.rule) for m in METRICS)
-    return _engine(get_policy(policy), metrics, shares_engine(policy))
+    return _engine(get_policy(policy), metrics, shares_engine(policy), None)
+
+
+def kernel_engine(policy: type[Policy] | str, readings: Readings) -> Engine:
+    """The engine the batch kernel runs ``policy`` on, in a set with these ``readings``.
+
+    ``engine(policy)``, which the Mesa model runs too; with ``SWARM_FORAGE_ENGINES=per-policy``
+    one of the policy's own compiled for the kernel alone, its ``advance`` without the Mesa
+    model's turn and its step with ``readings`` as constants (the same rules, bound otherwise).
+    """
+    if engine_choice() == "shared":
+        return engine(policy)
+    metrics = tuple((m.name, m.rule) for m in METRICS)
+    return _engine(get_policy(policy), metrics, False, Readings(*readings))
 
 
 @cache
-def _engine(policy: type[Policy], metrics: tuple, shared: bool) -> Engine:
+def _engine(
+    policy: type[Policy], metrics: tuple, shared: bool, readings: Readings | None
+) -> Engine:
     if shared:
         return Engine(policy, partial(pack_paper, policy=policy), **_compiled(_PAPER, metrics))
-    return Engine(policy, policy.pack, **_compiled((policy,), metrics))
+    return Engine(policy, policy.pack, **_compiled((policy,), metrics, readings))
+
+
+def _fixed(readings: Readings | None, tag: str) -> dict[str, Any]:
+    """The reading rules of ``model.rules`` bound to ``readings`` as constants (none: read)."""
+    if readings is None:
+        return {}
+    return {
+        name: specialise(reading_fixed, f"{tag}_{name}", inline=True, READING=bool(value))
+        for name, value in readings._asdict().items()
+    }
 
 
 @cache
-def _compiled(policies: tuple[type[Policy], ...], metrics: tuple) -> dict[str, Any]:
+def _compiled(
+    policies: tuple[type[Policy], ...], metrics: tuple, readings: Readings | None = None
+) -> dict[str, Any]:
     alone = len(policies) == 1
     tag = policies[0].NAME if alone else "paper"
     how = {"inline": True}
+    fixed = _fixed(readings, tag)
     bound = {
         "policy_choose": _either(choose_either, policies, "choose"),
         "policy_learn": _either(learn_either, policies, "learn"),
@@ -430,13 +487,18 @@ def _compiled(policies: tuple[type[Policy], ...], metrics: tuple) -> dict[str, A
             if alone
             else specialise(senses_by_field, tag, **how)
         ),
+        **fixed,
     }
     # inlined at numba's level: a call would copy the robot's record (its arrays' structs)
     choose = specialise(rules.choose, tag, **how, **bound)
     senses = bound["policy_senses"]
-    decide = specialise(rules.decide, tag, **how, policy_senses=senses, choose=choose)
+    decide = specialise(rules.decide, tag, **how, policy_senses=senses, choose=choose, **fixed)
     learn = specialise(rules.learn, tag, **how, **bound)
-    step = specialise(rules.robot_step, tag, **how, decide=decide, learn=learn)
+    steps = {"decide": decide, "learn": learn}
+    if readings is not None:  # the reward's reading too, two calls down from the step
+        paid = specialise(rules.reward, tag, **fixed)
+        steps["act"] = specialise(rules.act, tag, **how, reward=paid)
+    step = specialise(rules.robot_step, tag, **how, **steps)
     names = ",".join(name for name, _ in metrics)
     chain = f"metrics_{hashlib.sha1(names.encode()).hexdigest()[:10]}"
     write = compose(list(METRICS))
@@ -446,9 +508,11 @@ def _compiled(policies: tuple[type[Policy], ...], metrics: tuple) -> dict[str, A
     }
     sets = {"policy_start_set": _either(start_set_either, policies, "start_set")}
     ends = {"write_metrics": write, "finish_run": internal(finish_run)}
+    # a kernel engine (readings fixed) is the batch kernel's alone: no Mesa turn in its loop
+    turns = {} if readings is None else {"TURNS": False}
     # The parts of advance take the whole Sim: compiled without Python wrappers.
     parts = {
-        "play_round": specialise(play_round, tag, inline=True, robot_step=step),
+        "play_round": specialise(play_round, tag, inline=True, robot_step=step, **turns),
         "start_run": specialise(start_run, tag, internal=True, **begins),
         "close_run": specialise(close_run, chain, internal=True, **ends),
         "measure": specialise(measure, chain, internal=True, write_metrics=write),
@@ -463,5 +527,5 @@ def _compiled(policies: tuple[type[Policy], ...], metrics: tuple) -> dict[str, A
         "start_run": specialise(start_run, tag, **begins),
         "close_run": specialise(close_run, chain, **ends),
         "measure": specialise(measure, chain, write_metrics=write),
-        "advance": specialise(advance, tag, **parts),
+        "advance": specialise(advance, tag, **parts, **turns),
     }

@@ -53,7 +53,7 @@ class KernelSet:
         self, scenario: ForagingScenario, seed: int, trace_every: int = 0, events: bool = False
     ) -> None:
         self.scenario = scenario
-        opened = set_up(scenario, events=events)
+        opened = set_up(scenario, events=events, kernel=True)
         self.policy, self.engine = opened.policy, opened.engine
         self.params, self.sim = opened.params, opened.sim
         self.rng = np.random.default_rng(seed)

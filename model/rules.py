@@ -303,6 +303,31 @@ def hits_robot(grid, x, z):
     return 0 <= x < width and 0 <= z < height and grid.occupant[x, z] >= 0
 
 
+# The readings the step tests, each read through a rule of its own: so that an engine may bind
+# a set's readings as constants instead (``model.engine.kernel_engine``, with
+# ``SWARM_FORAGE_ENGINES=per-policy``), and its step then holds no test of them at all.
+
+
+@rule(inline=True)
+def pays_in_mode(physics):
+    """Reading R4 (``reward_timing``): pick-up and deposit are paid at the robot's next step, in
+    Grabbing or Deposit mode, not for the move that enters the puck's cell or home."""
+    return physics.reward_in_mode
+
+
+@rule(inline=True)
+def learns_repelled(physics):
+    """Reading R5 (``repulsion_learning``): a move repulsion chose is learned from."""
+    return physics.learn_repelled
+
+
+@rule(inline=True)
+def chooses_free_only(protocol):
+    """Reading R6 (``available_actions``): a policy chooses only among the moves it senses as
+    free."""
+    return protocol.free_moves_only
+
+
 @rule
 def reward(physics, g_before, mode_before, event, home_after):
     """The paper's rewards, added up when several apply in one step.
@@ -312,14 +337,15 @@ def reward(physics, g_before, mode_before, event, home_after):
     for the move that enters the puck's cell or home, or (``reward_timing``, reading R4) for
     the robot's next step, the one it takes in Grabbing or Deposit mode (``mode_before``).
     """
+    in_mode = pays_in_mode(physics)
     r = 0.0
     if event == COLLIDED:
         r += physics.penalty_collision
-    elif event == PICKED and not physics.reward_in_mode:
+    elif event == PICKED and not in_mode:
         r += physics.reward_pickup
-    elif event == DEPOSITED and not physics.reward_in_mode:
+    elif event == DEPOSITED and not in_mode:
         r += physics.reward_deposit
-    if physics.reward_in_mode:
+    if in_mode:
         if mode_before == GRABBING:
             r += physics.reward_pickup
         elif mode_before == DEPOSIT_MODE:
@@ -629,7 +655,7 @@ def choose(me, sight, clock, protocol, params, rng):
     also sees the clock ``t`` of eq. (6). Compiled by ``engine``; the RL
     environment's ``PolicyAgent`` calls it too.
     """
-    free = free_moves(sight, me.x, me.z) if protocol.free_moves_only else ALL_ACTIONS
+    free = free_moves(sight, me.x, me.z) if chooses_free_only(protocol) else ALL_ACTIONS
     if policy_senses(params):
         sight = Sight(sight.x, sight.z, sight.g, free)
     else:
@@ -649,7 +675,7 @@ def decide(sim, i, params, rng):
     me = robot(sim.swarm, i)
     # sensing costs four neighbour lookups; a policy that does not sense never pays for them,
     # unless it may choose only among the free moves (which it senses then)
-    if policy_senses(params) or sim.protocol.free_moves_only:
+    if policy_senses(params) or chooses_free_only(sim.protocol):
         sight = sense(cells(sim.site, sim.floor), me.x, me.z, me.g)
     else:
         sight = unsensed(me.x, me.z, me.g, ALL_ACTIONS)
@@ -664,7 +690,7 @@ def learn(me, move, physics, params, rng):
     when a move repulsion chose is not learned from at all: no Q update, no bookkeeping.
     Compiled by ``engine``.
     """
-    if move.forced and not physics.learn_repelled:
+    if move.forced and not learns_repelled(physics):
         return
     old, new = q_update(me, move, physics)
     policy_learn(me, Learned(move.a, old, new, move.nx, move.nz, move.ng), params, rng)

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from swarm_forage.agents.policies import Policy, get_policy
-from swarm_forage.model.engine import Engine, engine
+from swarm_forage.model.engine import Engine, Readings, engine, kernel_engine
 from swarm_forage.model.layout import Layout, layout
 from swarm_forage.model.scenario import PARAMETERS, ForagingScenario
 from swarm_forage.model.state import (
@@ -38,6 +38,21 @@ def choice_index(scenario: ForagingScenario, name: str) -> int:
     return PARAMETERS[name].choices.index(getattr(scenario, name))
 
 
+#: Each of ``Readings``' fields: the parameter it reads, and the value that makes it True.
+READINGS = {
+    "pays_in_mode": ("reward_timing", "grabbing-deposit"),
+    "learns_repelled": ("repulsion_learning", "learned"),
+    "chooses_free_only": ("available_actions", "free"),
+}
+#: The parameters ``readings`` reads: a kernel engine is compiled for their values.
+READING_PARAMETERS = tuple(name for name, _ in READINGS.values())
+
+
+def readings(scenario: ForagingScenario) -> Readings:
+    """``scenario``'s readings R4-R6 as the step tests them (``Physics``, ``Protocol``)."""
+    return Readings(**{f: getattr(scenario, name) == v for f, (name, v) in READINGS.items()})
+
+
 @dataclass(frozen=True, eq=False)
 class SetUp:
     """One set, ready to run: what a driver needs to call the rules on it."""
@@ -56,13 +71,15 @@ def set_up(
     events: bool = False,
     log_rows: int = LOG_ROWS,
     where: Layout | None = None,
+    kernel: bool = False,
 ) -> SetUp:
     """``scenario``'s set at its start: ``events`` keeps an event log of ``log_rows`` rows;
-    ``where`` replaces the scenario's layout (the tests' hand-built worlds)."""
+    ``where`` replaces the scenario's layout (the tests' hand-built worlds). ``kernel``: for
+    the batch kernel alone (``model.engine.kernel_engine``), not the Mesa model's turns."""
     policy = get_policy(scenario.policy)
     where = layout(scenario) if where is None else where
     sim = allocate(scenario, where, policy, log_rows if events else 0)
-    compiled = engine(policy)
+    compiled = kernel_engine(policy, readings(scenario)) if kernel else engine(policy)
     return SetUp(scenario, where, policy, compiled, compiled.pack(scenario), sim)
 
 
@@ -92,6 +109,7 @@ def allocate(
     # No two cells are further apart than the arena's diagonal: a longer reach repels the same
     # robots, and a squared reach held as a 64-bit integer by the rule must not overflow.
     reach2 = min(reach * reach, float(arena.width**2 + arena.height**2))
+    read = readings(scenario)
     physics = Physics(
         alpha=float(scenario.alpha),
         gamma=float(scenario.gamma),
@@ -102,8 +120,8 @@ def allocate(
         penalty_collision=float(scenario.penalty_collision),
         penalty_carry=float(scenario.penalty_carry),
         penalty_home=float(scenario.penalty_home),
-        reward_in_mode=scenario.reward_timing == "grabbing-deposit",
-        learn_repelled=scenario.repulsion_learning == "learned",
+        reward_in_mode=read.pays_in_mode,
+        learn_repelled=read.learns_repelled,
     )
     protocol = Protocol(
         runs=int(scenario.runs),
@@ -111,7 +129,7 @@ def allocate(
         move_steps=int(scenario.move_steps),
         global_t=bool(scenario.global_t),
         temperature_clock=choice_index(scenario, "temperature_clock"),
-        free_moves_only=scenario.available_actions == "free",
+        free_moves_only=read.chooses_free_only,
     )
     floor = Floor(
         puck=np.zeros(shape, dtype=np.bool_),

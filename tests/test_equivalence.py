@@ -8,7 +8,7 @@ import pytest
 from swarm_forage.agents.policies import PAPER_POLICIES, get_policy
 from swarm_forage.model.arena import Arena
 from swarm_forage.model.check import SETTINGS, check_policy, compare
-from swarm_forage.model.kernel import simulate_set
+from swarm_forage.model.kernel import KernelSet, simulate_set
 from swarm_forage.model.layout import register_arena
 from swarm_forage.model.scenario import PARAMETERS, ForagingScenario
 
@@ -60,6 +60,39 @@ def test_a_large_swarm_on_a_generated_arena_agrees_too():
     )
     result = compare(scenario, seed=8)
     assert result.identical, result.mismatches
+
+
+def test_per_policy_kernels_with_the_readings_compiled_in_agree_with_the_mesa_model(monkeypatch):
+    """``SWARM_FORAGE_ENGINES=per-policy``: the batch kernel runs an engine of its own, the set's
+    readings R4-R6 constants in it and no Mesa turn (``model.engine.kernel_engine``), while the
+    Mesa model runs the policy's engine for both drivers, which reads them. With all three
+    away from their defaults the two agree step for step, and the set is the shared engine's to
+    the last number."""
+    from swarm_forage.model.engine import engine, kernel_engine
+    from swarm_forage.model.setup import readings
+
+    flipped = {
+        "reward_timing": "grabbing-deposit",
+        "repulsion_learning": "skipped",
+        "available_actions": "free",
+    }
+    scenario = ForagingScenario(policy="greedy", runs=3, steps_per_run=1000, **flipped)
+    default = ForagingScenario(policy="greedy", runs=3, steps_per_run=1000)
+    shared = simulate_set(scenario, 7, trace_every=5, events=True)
+    assert not shared.runs.equals(simulate_set(default, 7).runs)  # the readings matter here
+    monkeypatch.setenv("SWARM_FORAGE_ENGINES", "per-policy")
+    result = compare(scenario, seed=7)
+    assert result.identical, result.mismatches
+    own = simulate_set(scenario, 7, trace_every=5, events=True)
+    assert own.runs.equals(shared.runs) and own.events.equals(shared.events)
+    assert np.array_equal(own.trace, shared.trace) and np.array_equal(own.q, shared.q)
+    kernels = (
+        kernel_engine("greedy", readings(scenario)),
+        kernel_engine("greedy", readings(default)),
+    )
+    assert kernels[0].advance is not kernels[1].advance  # each set of readings compiled apart
+    assert KernelSet(scenario, 7).engine is kernels[0]  # and it is what the kernel runs
+    assert engine("greedy").advance not in (k.advance for k in kernels)
 
 
 def reading_cases() -> list[tuple[str, str, str]]:

@@ -896,6 +896,49 @@ def test_the_paper_policies_not_cached_yet_compile_once_for_all_nine_and_say_so(
     assert capsys.readouterr().err.endswith("first use only ... 27 s\n")
 
 
+def test_per_policy_kernels_compile_once_for_each_set_of_readings_and_say_so(monkeypatch, capsys):
+    """With ``SWARM_FORAGE_ENGINES=per-policy`` the kernel's engine has a set's readings R4-R6
+    compiled in: ``warm_up`` compiles one for each policy and set of readings among its items
+    (``compile_kinds``: the sweep's tasks, one scenario a kind), and says so each time."""
+    from swarm_forage.experiments import protocol
+    from swarm_forage.experiments.protocol import SetTask, compile_kinds
+
+    free = {"available_actions": "free"}
+    tasks = [
+        SetTask({"policy": "greedy", "runs": 2}, 0, 1),
+        SetTask({"policy": "greedy", "runs": 3, **free}, 1, 2),
+        SetTask({"policy": "greedy", "runs": 4}, 2, 3),
+        SetTask({"policy": "random", "runs": 5, **free}, 3, 4),
+    ]
+    kinds = compile_kinds(tasks)
+    assert [(k.policy, k.available_actions, k.runs) for k in kinds] == [
+        ("greedy", "all", 2),
+        ("greedy", "free", 3),
+        ("random", "free", 5),
+    ]
+    compiles: list[tuple[str, str]] = []
+    monkeypatch.setattr(protocol, "compiled", lambda item, engine="kernel": False)
+    monkeypatch.setattr(
+        protocol,
+        "_tiny_set",
+        lambda tiny, engine: compiles.append((tiny.policy, tiny.available_actions)),
+    )
+    monkeypatch.setenv("SWARM_FORAGE_ENGINES", "per-policy")
+    protocol.warm_up([*kinds, "greedy"], say=True)
+    assert compiles == [("greedy", "all"), ("greedy", "free"), ("random", "free")]
+    lines = capsys.readouterr().err.splitlines()
+    assert len(lines) == 3 and all("of policy " in line for line in lines)
+    # the Mesa model's code reads the readings: one engine a policy
+    compiles.clear()
+    protocol.warm_up(kinds, "mesa")
+    assert compiles == [("greedy", "all"), ("random", "free")]
+    # the shared engine reads them too: one compile for all
+    monkeypatch.delenv("SWARM_FORAGE_ENGINES")
+    compiles.clear()
+    protocol.warm_up(kinds)
+    assert compiles == [("greedy", "all")]
+
+
 def test_default_workers_are_the_cpus_this_process_may_run_on(monkeypatch):
     from swarm_forage.experiments import protocol
 
