@@ -173,12 +173,14 @@ def warm_up(
 
 def compile_kinds(tasks: Iterable[SetTask]) -> list[ForagingScenario]:
     """One scenario for each kind of compiled code ``tasks`` run on: a policy and its readings
-    R4-R6 (``warm_up``'s items, a scenario made for the first task of each kind only)."""
+    R4-R6 (``warm_up``'s items, a scenario made for the first task of each kind only). A world
+    may set readings too: tasks in other worlds are other kinds."""
     from swarm_forage.model.setup import READING_PARAMETERS
 
     kinds: dict[tuple, SetTask] = {}
     for task in tasks:
-        kind = tuple(task.params.get(name) for name in ("policy", *READING_PARAMETERS))
+        named = ("policy", "world", *READING_PARAMETERS)
+        kind = tuple(task.params.get(name) for name in named)
         kinds.setdefault(kind, task)
     return [task.scenario() for task in kinds.values()]
 

@@ -899,7 +899,8 @@ def test_the_paper_policies_not_cached_yet_compile_once_for_all_nine_and_say_so(
 def test_per_policy_kernels_compile_once_for_each_set_of_readings_and_say_so(monkeypatch, capsys):
     """With ``SWARM_FORAGE_ENGINES=per-policy`` the kernel's engine has a set's readings R4-R6
     compiled in: ``warm_up`` compiles one for each policy and set of readings among its items
-    (``compile_kinds``: the sweep's tasks, one scenario a kind), and says so each time."""
+    (``compile_kinds``: the sweep's tasks, one scenario a kind), and says so each time; a kind
+    whose readings another has already compiled is not compiled again."""
     from swarm_forage.experiments import protocol
     from swarm_forage.experiments.protocol import SetTask, compile_kinds
 
@@ -909,12 +910,18 @@ def test_per_policy_kernels_compile_once_for_each_set_of_readings_and_say_so(mon
         SetTask({"policy": "greedy", "runs": 3, **free}, 1, 2),
         SetTask({"policy": "greedy", "runs": 4}, 2, 3),
         SetTask({"policy": "random", "runs": 5, **free}, 3, 4),
+        SetTask({"policy": "greedy", "runs": 6, "world": "calibrated"}, 4, 5),
     ]
     kinds = compile_kinds(tasks)
     assert [(k.policy, k.available_actions, k.runs) for k in kinds] == [
         ("greedy", "all", 2),
         ("greedy", "free", 3),
         ("random", "free", 5),
+        (
+            "greedy",
+            "all",
+            6,
+        ),  # a world may set readings: a kind of its own (these are the defaults)
     ]
     compiles: list[tuple[str, str]] = []
     monkeypatch.setattr(protocol, "compiled", lambda item, engine="kernel": False)
