@@ -38,16 +38,14 @@ WORKER = textwrap.dedent(
     from pathlib import Path
     tree, policy, mode = Path(sys.argv[1]), sys.argv[2], sys.argv[3]
     sys.path.insert(0, str(tree))  # the tree's own package, as in benchmarks/against.py
-    from swarm_forage.model.kernel import simulate_set
+    from swarm_forage.model.kernel import KernelSet, simulate_set
     from swarm_forage.model.scenario import ForagingScenario
-    try:
-        from swarm_forage.model.engine import engine
-    except ImportError:  # before model/engine.py (45b760b)
-        from swarm_forage.model.kernel import engine
-    simulate_set(ForagingScenario(policy=policy, runs=1, steps_per_run=10), 0)
+    tiny = ForagingScenario(policy=policy, runs=1, steps_per_run=10)
+    simulate_set(tiny, 0)
     if mode == "compile":
         sys.exit(0)
-    (compiled,) = engine(policy).advance.overloads.values()
+    # the engine the kernel ran (SWARM_FORAGE_ENGINES=per-policy: the kernel's own)
+    (compiled,) = KernelSet(tiny, 0).engine.advance.overloads.values()
     start = compiled.library.get_pointer_to_function(compiled.fndesc.llvm_func_name)
     for line in open("/proc/self/maps"):
         low, high = (int(v, 16) for v in line.split()[0].split("-"))

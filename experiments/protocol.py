@@ -26,7 +26,7 @@ from swarm_forage.experiments.plugins import load_plugins
 from swarm_forage.experiments.tables import tidy_runs
 from swarm_forage.model.declarations import MAX_SEED
 from swarm_forage.model.drivers import open_set
-from swarm_forage.model.scenario import ForagingScenario
+from swarm_forage.model.scenario import PARAMETERS, ForagingScenario
 
 
 @dataclass(frozen=True)
@@ -151,7 +151,7 @@ def warm_up(
     readings R4-R6 the items have). With ``say``, each compile gets a line on stderr (seconds,
     once), so that a progress bar started afterwards times only the work.
     """
-    from swarm_forage.model.engine import shares_engine
+    from swarm_forage.model.engine import engine_choice, shares_engine
 
     seen: set[int] = set()  # engines met already, by their compiled entry's identity
     for item in items:
@@ -163,6 +163,8 @@ def warm_up(
         if not compiled(tiny, engine):
             name = tiny.policy
             what = "the paper's nine policies" if shares_engine(name) else f"policy {name}"
+            if engine == "kernel" and engine_choice() == "per-policy":
+                what += _readings_named(tiny)
             _say(say, f"compiling the {engine} code of {what}, first use only ...", end="")
             start = time.perf_counter()
             _tiny_set(tiny, engine)
@@ -177,9 +179,9 @@ def compile_kinds(tasks: Iterable[SetTask]) -> list[ForagingScenario]:
     may set readings too: tasks in other worlds are other kinds."""
     from swarm_forage.model.setup import READING_PARAMETERS
 
+    named = ("policy", "world", *READING_PARAMETERS)
     kinds: dict[tuple, SetTask] = {}
     for task in tasks:
-        named = ("policy", "world", *READING_PARAMETERS)
         kind = tuple(task.params.get(name) for name in named)
         kinds.setdefault(kind, task)
     return [task.scenario() for task in kinds.values()]
@@ -199,6 +201,18 @@ def _tiny(item: str | ForagingScenario) -> ForagingScenario:
         return ForagingScenario(policy=item, runs=1, steps_per_run=1)
     kept = {name: getattr(item, name) for name in READING_PARAMETERS}
     return ForagingScenario(policy=item.policy, runs=1, steps_per_run=1, **kept)
+
+
+def _readings_named(tiny: ForagingScenario) -> str:
+    """`` (name=value, ...)`` for ``tiny``'s readings R4-R6 off their defaults, else nothing."""
+    from swarm_forage.model.setup import READING_PARAMETERS
+
+    off = [
+        f"{name}={getattr(tiny, name)}"
+        for name in READING_PARAMETERS
+        if getattr(tiny, name) != PARAMETERS[name].default
+    ]
+    return f" ({', '.join(off)})" if off else ""
 
 
 def _advance(tiny: ForagingScenario, engine: str) -> Any:

@@ -5,7 +5,8 @@ the rule templates of ``model.rules`` and below, and returns them as one ``Engin
 is ``advance``, one compiled function that both drivers call: the batch kernel
 (``model.kernel``) asks it to play whole sets on (``PLAY``); the Mesa model asks it for one
 robot's turn at a time (``TURN``), a set's and a run's start and end, and the metrics now. The
-envs call ``choose``, ``decide`` and ``learn``, the phases of a step.
+envs call ``choose``, ``decide`` and ``learn``, the phases of a step. (With
+``SWARM_FORAGE_ENGINES=per-policy`` the batch kernel runs a ``kernel_engine`` instead, below.)
 
 The step is inlined in the batch loop (a call would copy the set's record on every robot-step),
 and typing that inlined step is most of a first compile. So it is compiled once: for both
@@ -174,7 +175,8 @@ def advance(sim, params, out, handle):
     ``out.metrics`` is full, when ``out.rounds`` reaches 0, or (between rounds) when the event
     log has less room than a round may need. ``TURN``: robot ``out.command[1]``'s step, its
     ``Move`` into ``out.move``. ``BEGIN_SET``, ``BEGIN_RUN``, ``END_RUN`` (the run's metrics into
-    ``out.metrics[0]``), ``MEASURE`` (the metrics now, likewise).
+    ``out.metrics[0]``), ``MEASURE`` (the metrics now, likewise). A kernel engine's (``TURNS``
+    False) answers ``TURN`` with -1 and does nothing.
     """
     rng = generator(handle)
     command = out.command[0]
@@ -190,6 +192,8 @@ def advance(sim, params, out, handle):
     if command == MEASURE:
         measure(sim, out.metrics[0])
         return 0
+    if command == TURN and not TURNS:
+        return -1  # a kernel engine (``kernel_engine``) takes no turns: the Mesa model's is another
     turn = TURNS and command == TURN
     clock = sim.floor.clock
     room = EVENTS_PER_ROBOT_STEP * sim.swarm.pos.shape[0]
@@ -402,7 +406,7 @@ class Engine:
     start_run: Any  # (sim, params, rng)
     close_run: Any  # (sim, row)
     measure: Any  # (sim, row): the metrics now
-    advance: Any  # (sim, params, out, handle) -> runs written: what both drivers run
+    advance: Any  # (sim, params, out, handle) -> runs written: what the drivers run
 
 
 #: What ``SWARM_FORAGE_ENGINES`` may say: ``shared`` (the default) compiles the paper's nine as
@@ -465,6 +469,10 @@ def _fixed(readings: Readings | None, tag: str) -> dict[str, Any]:
     """The reading rules of ``model.rules`` bound to ``readings`` as constants (none: read)."""
     if readings is None:
         return {}
+    # bound by name: a reading rule renamed in model.rules must not leave the engine reading
+    unread = [name for name in Readings._fields if not hasattr(rules, name)]
+    if unread:
+        raise AttributeError(f"model.rules has no reading rule {unread[0]!r} (engine.Readings)")
     return {
         name: specialise(reading_fixed, f"{tag}_{name}", inline=True, READING=bool(value))
         for name, value in readings._asdict().items()

@@ -4,8 +4,10 @@ A policy's ``Engine.advance`` (``model.engine``) plays the set protocol (runs ba
 each run: reset, then rounds until every puck is home or the budget is spent; each round: every
 robot once, in a shuffled order). ``ForagingModel`` calls the same compiled function, one robot
 at a time, drawing from the same ``Generator``, so the two give identical trajectories for one
-seed. All of its state is in the ``Sim`` record, so it can stop at any round and go on later:
-when its output is full, when the event log needs emptying, or after a given number of rounds.
+seed (with ``SWARM_FORAGE_ENGINES=per-policy`` the kernel runs a twin compiled for it alone,
+``model.engine.kernel_engine``: the same rules, the same trajectories). All of its state is in
+the ``Sim`` record, so it can stop at any round and go on later: when its output is full, when
+the event log needs emptying, or after a given number of rounds.
 ``KernelSet`` runs one set chunk by chunk; ``simulate_set`` runs it whole.
 """
 

@@ -129,8 +129,9 @@ class ForagingModel(mesa.Model):
         self.q, self.tables, self.memories = swarm.q, swarm.table, swarm.memory
         self.positions = swarm.pos
 
-        # The policy's compiled code is the batch kernel's own (``Engine.advance``), asked for one
-        # robot's turn or one moment of the protocol at a time, on arguments unboxed once
+        # The policy's compiled code is the batch kernel's own (``Engine.advance``; with
+        # SWARM_FORAGE_ENGINES=per-policy the kernel's twin, ``model.engine.kernel_engine``), asked
+        # for one robot's turn or one moment of the protocol at a time, on arguments unboxed once
         # (``model.fastcall.Pinned``); ``_out`` says what, and holds what it did.
         self._out = output(scenario.robots)
         self._rng_held = self.rng

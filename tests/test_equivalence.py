@@ -67,8 +67,9 @@ def test_per_policy_kernels_with_the_readings_compiled_in_agree_with_the_mesa_mo
     readings R4-R6 constants in it and no Mesa turn (``model.engine.kernel_engine``), while the
     Mesa model runs the policy's engine for both drivers, which reads them. With all three
     away from their defaults the two agree step for step, and the set is the shared engine's to
-    the last number."""
-    from swarm_forage.model.engine import engine, kernel_engine
+    the last number; and the constants are the set's (results cannot show that they are in)."""
+    from swarm_forage.model import rules
+    from swarm_forage.model.engine import TURN, Readings, engine, kernel_engine, output
     from swarm_forage.model.setup import readings
 
     flipped = {
@@ -78,6 +79,7 @@ def test_per_policy_kernels_with_the_readings_compiled_in_agree_with_the_mesa_mo
     }
     scenario = ForagingScenario(policy="greedy", runs=3, steps_per_run=1000, **flipped)
     default = ForagingScenario(policy="greedy", runs=3, steps_per_run=1000)
+    monkeypatch.delenv("SWARM_FORAGE_ENGINES", raising=False)
     shared = simulate_set(scenario, 7, trace_every=5, events=True)
     assert not shared.runs.equals(simulate_set(default, 7).runs)  # the readings matter here
     monkeypatch.setenv("SWARM_FORAGE_ENGINES", "per-policy")
@@ -86,13 +88,28 @@ def test_per_policy_kernels_with_the_readings_compiled_in_agree_with_the_mesa_mo
     own = simulate_set(scenario, 7, trace_every=5, events=True)
     assert own.runs.equals(shared.runs) and own.events.equals(shared.events)
     assert np.array_equal(own.trace, shared.trace) and np.array_equal(own.q, shared.q)
-    kernels = (
-        kernel_engine("greedy", readings(scenario)),
-        kernel_engine("greedy", readings(default)),
-    )
-    assert kernels[0].advance is not kernels[1].advance  # each set of readings compiled apart
-    assert KernelSet(scenario, 7).engine is kernels[0]  # and it is what the kernel runs
-    assert engine("greedy").advance not in (k.advance for k in kernels)
+    kernel = KernelSet(scenario, 7).engine
+    assert kernel is kernel_engine("greedy", readings(scenario))  # what the kernel runs
+    assert kernel.advance is not kernel_engine("greedy", readings(default)).advance
+    assert kernel.advance is not engine("greedy").advance
+    # each reading rule is called by its template, and bound there to the set's value
+    act = kernel.robot_step.py_func.__globals__["act"]
+    binds = {
+        "pays_in_mode": (rules.reward, act.py_func.__globals__["reward"]),
+        "learns_repelled": (rules.learn, kernel.learn),
+        "chooses_free_only": (rules.decide, kernel.decide),
+    }
+    assert tuple(binds) == Readings._fields
+    for name, (template, bound) in binds.items():
+        assert name in getattr(template, "py_func", template).__code__.co_names
+        reader = bound.py_func.__globals__[name]
+        assert reader.py_func.__globals__["READING"] is getattr(readings(scenario), name)
+    # and the kernel's loop holds no turn: asked for one, it says -1 and does nothing
+    play = kernel.advance.py_func.__globals__["play_round"]
+    assert kernel.advance.py_func.__globals__["TURNS"] is play.py_func.__globals__["TURNS"] is False
+    out = output(scenario.robots)
+    out.command[:] = (TURN, 0)
+    assert KernelSet(scenario, 7).play(out) == -1
 
 
 def reading_cases() -> list[tuple[str, str, str]]:

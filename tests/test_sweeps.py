@@ -896,54 +896,70 @@ def test_the_paper_policies_not_cached_yet_compile_once_for_all_nine_and_say_so(
     assert capsys.readouterr().err.endswith("first use only ... 27 s\n")
 
 
-def test_per_policy_kernels_compile_once_for_each_set_of_readings_and_say_so(monkeypatch, capsys):
+def test_per_policy_kernels_compile_once_for_each_set_of_readings_and_say_so(
+    monkeypatch, capsys, tmp_path
+):
     """With ``SWARM_FORAGE_ENGINES=per-policy`` the kernel's engine has a set's readings R4-R6
-    compiled in: ``warm_up`` compiles one for each policy and set of readings among its items
-    (``compile_kinds``: the sweep's tasks, one scenario a kind), and says so each time; a kind
-    whose readings another has already compiled is not compiled again."""
+    compiled in: ``warm_up`` compiles the very engine each item's set will run, one for each
+    policy and set of readings among its items (``compile_kinds``: the sweep's tasks, one
+    scenario a kind; a world may set readings too), and says so, naming the readings; a kind
+    whose engine another has compiled already is not compiled again."""
     from swarm_forage.experiments import protocol
     from swarm_forage.experiments.protocol import SetTask, compile_kinds
+    from swarm_forage.model.kernel import KernelSet
+    from swarm_forage.model.setup import READING_PARAMETERS
 
-    free = {"available_actions": "free"}
+    world = tmp_path / "free.toml"
+    calibrated = data_file("worlds", "calibrated.toml").read_text()
+    world.write_text(calibrated.replace('available_actions = "all"', 'available_actions = "free"'))
+    mode = {"reward_timing": "grabbing-deposit", "repulsion_learning": "skipped"}
     tasks = [
         SetTask({"policy": "greedy", "runs": 2}, 0, 1),
-        SetTask({"policy": "greedy", "runs": 3, **free}, 1, 2),
+        SetTask({"policy": "greedy", "runs": 3, "available_actions": "free"}, 1, 2),
         SetTask({"policy": "greedy", "runs": 4}, 2, 3),
-        SetTask({"policy": "random", "runs": 5, **free}, 3, 4),
-        SetTask({"policy": "greedy", "runs": 6, "world": "calibrated"}, 4, 5),
+        SetTask({"policy": "random", "runs": 5, **mode}, 3, 4),
+        SetTask({"policy": "greedy", "runs": 6, "world": str(world)}, 4, 5),
     ]
     kinds = compile_kinds(tasks)
-    assert [(k.policy, k.available_actions, k.runs) for k in kinds] == [
-        ("greedy", "all", 2),
-        ("greedy", "free", 3),
-        ("random", "free", 5),
-        (
-            "greedy",
-            "all",
-            6,
-        ),  # a world may set readings: a kind of its own (these are the defaults)
-    ]
-    compiles: list[tuple[str, str]] = []
-    monkeypatch.setattr(protocol, "compiled", lambda item, engine="kernel": False)
-    monkeypatch.setattr(
-        protocol,
-        "_tiny_set",
-        lambda tiny, engine: compiles.append((tiny.policy, tiny.available_actions)),
+    assert [k.runs for k in kinds] == [2, 3, 5, 6]  # the world's task is a kind of its own
+
+    def read(scenario):
+        return (scenario.policy, *(getattr(scenario, n) for n in READING_PARAMETERS))
+
+    greedy, free = (
+        ("greedy", "entering", "learned", "all"),
+        ("greedy", "entering", "learned", "free"),
     )
+    compiles = []
+    monkeypatch.setattr(protocol, "compiled", lambda item, engine="kernel": False)
+    monkeypatch.setattr(protocol, "_tiny_set", lambda tiny, engine: compiles.append(read(tiny)))
     monkeypatch.setenv("SWARM_FORAGE_ENGINES", "per-policy")
+    for kind in kinds:  # what warm_up compiles is what the set runs
+        assert (
+            protocol._advance(protocol._tiny(kind), "kernel") is KernelSet(kind, 0).engine.advance
+        )
     protocol.warm_up([*kinds, "greedy"], say=True)
-    assert compiles == [("greedy", "all"), ("greedy", "free"), ("random", "free")]
+    assert compiles == [greedy, free, ("random", "grabbing-deposit", "skipped", "all")]
     lines = capsys.readouterr().err.splitlines()
-    assert len(lines) == 3 and all("of policy " in line for line in lines)
+    assert [line.split(", first use")[0] for line in lines] == [
+        "compiling the kernel code of policy greedy",
+        "compiling the kernel code of policy greedy (available_actions=free)",
+        "compiling the kernel code of policy random "
+        "(reward_timing=grabbing-deposit, repulsion_learning=skipped)",
+    ]
     # the Mesa model's code reads the readings: one engine a policy
     compiles.clear()
     protocol.warm_up(kinds, "mesa")
-    assert compiles == [("greedy", "all"), ("random", "free")]
+    assert [c[0] for c in compiles] == ["greedy", "random"]
     # the shared engine reads them too: one compile for all
     monkeypatch.delenv("SWARM_FORAGE_ENGINES")
     compiles.clear()
     protocol.warm_up(kinds)
-    assert compiles == [("greedy", "all")]
+    assert compiles == [greedy]
+    assert (
+        protocol._advance(protocol._tiny(kinds[3]), "kernel")
+        is KernelSet(kinds[3], 0).engine.advance
+    )
 
 
 def test_default_workers_are_the_cpus_this_process_may_run_on(monkeypatch):
