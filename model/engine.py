@@ -5,8 +5,7 @@ the rule templates of ``model.rules`` and below, and returns them as one ``Engin
 is ``advance``, one compiled function that both drivers call: the batch kernel
 (``model.kernel``) asks it to play whole sets on (``PLAY``); the Mesa model asks it for one
 robot's turn at a time (``TURN``), a set's and a run's start and end, and the metrics now. The
-envs call ``choose``, ``decide`` and ``learn``, the phases of a step. (With
-``SWARM_FORAGE_ENGINES=per-policy`` the batch kernel runs a ``kernel_engine`` instead, below.)
+envs call ``choose``, ``decide`` and ``learn``, the phases of a step.
 
 The step is inlined in the batch loop (a call would copy the set's record on every robot-step),
 and typing that inlined step is most of a first compile. So it is compiled once: for both
@@ -439,8 +438,7 @@ def engine(policy: type[Policy] | str) -> Engine:
     The paper's nine share one compiled engine (their ``pack`` says which one runs), unless
     ``SWARM_FORAGE_ENGINES=per-policy``; a policy of your own gets its own.
     """
-    metrics = tuple((m.name, m.rule) for m in METRICS)
-    return _engine(get_policy(policy), metrics, shares_engine(policy), None)
+    return _engine(get_policy(policy), _metric_rules(), shares_engine(policy), None)
 
 
 def kernel_engine(policy: type[Policy] | str, readings: Readings) -> Engine:
@@ -452,8 +450,13 @@ def kernel_engine(policy: type[Policy] | str, readings: Readings) -> Engine:
     """
     if engine_choice() == "shared":
         return engine(policy)
-    metrics = tuple((m.name, m.rule) for m in METRICS)
-    return _engine(get_policy(policy), metrics, False, Readings(*readings))
+    return _engine(get_policy(policy), _metric_rules(), False, Readings(*readings))
+
+
+def _metric_rules() -> tuple:
+    """The metrics' (name, rule) pairs now: an engine's cache key, so a metric added later
+    (``model.metrics``) gets engines that write it."""
+    return tuple((m.name, m.rule) for m in METRICS)
 
 
 @cache
