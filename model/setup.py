@@ -83,6 +83,11 @@ def set_up(
     return SetUp(scenario, where, policy, compiled, compiled.pack(scenario), sim)
 
 
+def c_order(array: np.ndarray) -> np.ndarray:
+    """``array`` itself when it is in C order, else a C-ordered copy."""
+    return np.ascontiguousarray(array)
+
+
 def allocate(
     scenario: ForagingScenario, layout: Layout, policy: type[Policy], events: int = 0
 ) -> Sim:
@@ -94,13 +99,16 @@ def allocate(
     arena = layout.arena
     shape = (arena.width, arena.height)
     n = scenario.robots
+    # Every array in C order: the engine is compiled for the record's types, and an array in
+    # Fortran order (a map read by rows and transposed, np.argwhere's cells) is another type,
+    # another compile of the whole engine, half a minute (a copy costs nothing beside that).
     site = Site(
-        obstacle=arena.obstacle,
-        home=arena.home,
-        reachable=layout.reachable,
-        puck_cells=layout.puck_cells,
-        floor_cells=layout.floor_cells,
-        starts=layout.starts,
+        obstacle=c_order(arena.obstacle),
+        home=c_order(arena.home),
+        reachable=c_order(layout.reachable),
+        puck_cells=c_order(layout.puck_cells),
+        floor_cells=c_order(layout.floor_cells),
+        starts=c_order(layout.starts),
         n_pucks=int(layout.n_pucks),
         n_states=int(layout.n_states),
         n_cells=int(layout.n_cells),
@@ -141,7 +149,7 @@ def allocate(
         clock=np.zeros(CLOCK_SLOTS, dtype=np.int64),
         pool=np.zeros(len(layout.floor_cells), dtype=np.int64),
     )
-    table, memory = policy.new_state(scenario, *shape, robots=n)
+    table, memory = map(c_order, policy.new_state(scenario, *shape, robots=n))
     swarm = Swarm(
         pos=np.zeros((n, 2), dtype=np.int64),
         carrying=np.zeros(n, dtype=np.int64),

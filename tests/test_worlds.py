@@ -224,3 +224,44 @@ def test_reproduce_runs_on_the_calibrated_world_and_records_it(tmp_path):
     args[2] = "literal"
     assert main([*args, "--workers", "1", "--policies", "fifo-list", "--out", str(literal)]) == 0
     assert not pd.read_csv(literal / "runs.csv")["collisions"].equals(runs["collisions"])
+
+
+@pytest.mark.parametrize(
+    "params",
+    [{"map": "second", "robots": 5, "pucks": 8}, {"map": "default"}, {"world": "calibrated"}],
+    ids=["second-map", "default-map", "calibrated-world"],
+)
+def test_a_set_on_any_map_or_world_has_the_record_types_one_compile_serves(params):
+    # The engine is compiled for the record's types: a map read by rows and transposed, or
+    # cells from np.argwhere, are arrays in Fortran order, another type, another compile of the
+    # whole engine (half a minute each, three of them in the test suite before this)
+    from numba import typeof
+
+    from swarm_forage.agents.policies import get_policy
+    from swarm_forage.model.layout import Layout, layout
+    from swarm_forage.model.setup import allocate
+
+    def record_type(scenario, where=None):
+        return typeof(allocate(scenario, where or layout(scenario), get_policy(scenario.policy)))
+
+    default = record_type(ForagingScenario(policy="greedy"))
+    scenario = ForagingScenario(policy="greedy", **params)
+    assert record_type(scenario) == default
+    by_hand = layout(scenario)
+    transposed = Arena(
+        "by-hand",
+        np.asfortranarray(by_hand.arena.obstacle),
+        np.asfortranarray(by_hand.arena.home),
+        by_hand.arena.puck_cells,
+        by_hand.arena.start_cells,
+    )
+    fortran = Layout(
+        transposed,
+        np.asfortranarray(by_hand.starts),
+        np.asfortranarray(by_hand.puck_cells),
+        np.argwhere(by_hand.reachable),
+        by_hand.n_pucks,
+        np.asfortranarray(by_hand.reachable),
+    )
+    assert not fortran.floor_cells.flags.c_contiguous  # what np.argwhere gives
+    assert record_type(scenario, fortran) == default
