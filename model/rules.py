@@ -337,15 +337,16 @@ def reward(physics, g_before, mode_before, event, home_after):
     for the move that enters the puck's cell or home, or (``reward_timing``, reading R4) for
     the robot's next step, the one it takes in Grabbing or Deposit mode (``mode_before``).
     """
-    in_mode = pays_in_mode(physics)
+    # the reading is read where it is tested, not once ahead: read ahead, it cost the shared
+    # engine 12-14 instructions a robot-step (callgrind, benchmarks/instructions.py)
     r = 0.0
     if event == COLLIDED:
         r += physics.penalty_collision
-    elif event == PICKED and not in_mode:
+    elif event == PICKED and not pays_in_mode(physics):
         r += physics.reward_pickup
-    elif event == DEPOSITED and not in_mode:
+    elif event == DEPOSITED and not pays_in_mode(physics):
         r += physics.reward_deposit
-    if in_mode:
+    if pays_in_mode(physics):
         if mode_before == GRABBING:
             r += physics.reward_pickup
         elif mode_before == DEPOSIT_MODE:
