@@ -85,8 +85,9 @@ class Arena:
                         f"map {name!r}: unknown character {ch!r} at row {k + 1}, column "
                         f"{col + 1} (allowed: {' '.join(LEGEND)})"
                     )
-        # Row 0 is the northern edge, i.e. the largest z.
-        grid = np.array([list(row) for row in reversed(rows)]).T
+        # Row 0 is the northern edge, i.e. the largest z. Transposed, the grid is in Fortran
+        # order: kept in C order, as the compiled rules are compiled for (``setup.c_order``)
+        grid = np.ascontiguousarray(np.array([list(row) for row in reversed(rows)]).T)
         home = (grid == "H") | (grid == "R")
         if not home.any():
             raise ValueError(f"map {name!r} has no home region (mark it with H)")

@@ -234,10 +234,11 @@ def test_reproduce_runs_on_the_calibrated_world_and_records_it(tmp_path):
 def test_a_set_on_any_map_or_world_has_the_record_types_one_compile_serves(params):
     # The engine is compiled for the record's types: a map read by rows and transposed, or
     # cells from np.argwhere, are arrays in Fortran order, another type, another compile of the
-    # whole engine (half a minute each, three of them in the test suite before this)
+    # whole engine (20-25 s each, three of them in the test suite before this)
     from numba import typeof
 
     from swarm_forage.agents.policies import get_policy
+    from swarm_forage.model import ForagingModel
     from swarm_forage.model.layout import Layout, layout
     from swarm_forage.model.setup import allocate
 
@@ -246,8 +247,10 @@ def test_a_set_on_any_map_or_world_has_the_record_types_one_compile_serves(param
 
     default = record_type(ForagingScenario(policy="greedy"))
     scenario = ForagingScenario(policy="greedy", **params)
-    assert record_type(scenario) == default
-    by_hand = layout(scenario)
+    assert record_type(scenario) == default  # the batch kernel's set
+    model = ForagingModel(policy="greedy", rng=1, **params)  # the Mesa model's, its own layers
+    assert typeof(model.sim) == default
+    by_hand = layout(scenario)  # and a layout made in code, every array in Fortran order
     transposed = Arena(
         "by-hand",
         np.asfortranarray(by_hand.arena.obstacle),
@@ -264,4 +267,5 @@ def test_a_set_on_any_map_or_world_has_the_record_types_one_compile_serves(param
         np.asfortranarray(by_hand.reachable),
     )
     assert not fortran.floor_cells.flags.c_contiguous  # what np.argwhere gives
+    assert not fortran.reachable.flags.c_contiguous
     assert record_type(scenario, fortran) == default
