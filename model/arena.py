@@ -86,7 +86,7 @@ class Arena:
                         f"{col + 1} (allowed: {' '.join(LEGEND)})"
                     )
         # Row 0 is the northern edge, i.e. the largest z. Transposed, the grid is in Fortran
-        # order: kept in C order, as the compiled rules are compiled for (``setup.c_order``)
+        # order: kept in C order, as the compiled rules are compiled for (``setup.allocate``)
         grid = np.ascontiguousarray(np.array([list(row) for row in reversed(rows)]).T)
         home = (grid == "H") | (grid == "R")
         if not home.any():

@@ -83,11 +83,6 @@ def set_up(
     return SetUp(scenario, where, policy, compiled, compiled.pack(scenario), sim)
 
 
-def c_order(array: np.ndarray) -> np.ndarray:
-    """``array`` itself when it is in C order, else a C-ordered copy."""
-    return np.ascontiguousarray(array)
-
-
 def allocate(
     scenario: ForagingScenario, layout: Layout, policy: type[Policy], events: int = 0
 ) -> Sim:
@@ -99,9 +94,10 @@ def allocate(
     arena = layout.arena
     shape = (arena.width, arena.height)
     n = scenario.robots
-    # Every array in C order: the engine is compiled for the record's types, and an array in
-    # Fortran order (a map read by rows and transposed, np.argwhere's cells) is another type,
-    # another compile of the whole engine, half a minute (a copy costs nothing beside that).
+    # Every array in C order (np.ascontiguousarray: the array itself when it is, else a copy):
+    # the engine is compiled for the record's types, and an array in Fortran order (a layout
+    # made in code, np.argwhere's cells) is another type, another compile of the whole engine.
+    c_order = np.ascontiguousarray
     site = Site(
         obstacle=c_order(arena.obstacle),
         home=c_order(arena.home),

@@ -8,16 +8,19 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from numba import typeof
 
-from swarm_forage.agents.policies import Policy, register, unregister
+from swarm_forage.agents.policies import Policy, get_policy, register, unregister
 from swarm_forage.cli import main
+from swarm_forage.model import ForagingModel
 from swarm_forage.model.arena import Arena
 from swarm_forage.model.check import compare
 from swarm_forage.model.jit import rule
 from swarm_forage.model.kernel import simulate_set
+from swarm_forage.model.layout import Layout, layout
 from swarm_forage.model.params import Param
 from swarm_forage.model.scenario import ForagingScenario
-from swarm_forage.model.setup import set_up
+from swarm_forage.model.setup import allocate, set_up
 from swarm_forage.model.world import load_world, rasterise
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -235,13 +238,6 @@ def test_a_set_on_any_map_or_world_has_the_record_types_one_compile_serves(param
     # The engine is compiled for the record's types: a map read by rows and transposed, or
     # cells from np.argwhere, are arrays in Fortran order, another type, another compile of the
     # whole engine (20-25 s each, three of them in the test suite before this)
-    from numba import typeof
-
-    from swarm_forage.agents.policies import get_policy
-    from swarm_forage.model import ForagingModel
-    from swarm_forage.model.layout import Layout, layout
-    from swarm_forage.model.setup import allocate
-
     def record_type(scenario, where=None):
         return typeof(allocate(scenario, where or layout(scenario), get_policy(scenario.policy)))
 
