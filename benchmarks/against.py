@@ -8,9 +8,11 @@ compile (its kernel and the Mesa model's rules, first use); the kernel's robot-s
 on the paper's set (40 runs x up to 30,000 steps, default scenario, seed 2013); and the Mesa
 driver's, DataCollector on (2 runs x up to 3,000 steps), best of ``--repeats``, so that both
 see the same machine load. The speeds are asked of ``--processes`` fresh pairs of workers (the
-caches warm by then) and each tree's is the median of its workers' bests: one process's
-compiled code can be a third slower than the next one's, by where it lands in memory. The
-two trees must give the same runs, or the comparison means nothing. A benchmark, not a test.
+caches warm by then) and each tree's is the median of its workers' bests. Both trees' workers
+run on one CPU (``--cpu``): on this virtual machine one vCPU can run a third slower than the
+other for a while (the host's other tenants), and an unpinned worker that stays on the slow
+one would count that against its tree. The two trees must give the same runs, or the
+comparison means nothing. A benchmark, not a test.
 """
 
 from __future__ import annotations
@@ -37,8 +39,10 @@ SPEEDS = {  # what the workers time: title, unit, its scale
 
 WORKER = textwrap.dedent(
     """
-    import json, sys, time
+    import json, os, sys, time
     from pathlib import Path
+    if sys.argv[2] != "any" and hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {int(sys.argv[2])})  # both trees' workers on the same CPU
     # The tree's own code, not this tree's editable install (src/, at the end of sys.path): the
     # tree first on sys.path, where its swarm_forage/ links reach its own folders.
     tree = Path(sys.argv[1])
@@ -81,11 +85,11 @@ WORKER = textwrap.dedent(
 )
 
 
-def worker(tree: Path, cache: Path) -> subprocess.Popen:
+def worker(tree: Path, cache: Path, cpu: str) -> subprocess.Popen:
     # an empty numba cache of its own: the first use of each policy is a cold compile
     env = {**os.environ, "PYTHONDONTWRITEBYTECODE": "1", "NUMBA_CACHE_DIR": str(cache)}
     return subprocess.Popen(
-        [sys.executable, "-c", WORKER, str(tree)],
+        [sys.executable, "-c", WORKER, str(tree), cpu],
         stdin=subprocess.PIPE,
         stdout=subprocess.PIPE,
         text=True,
@@ -125,6 +129,11 @@ def main() -> None:
     )
     parser.add_argument("--policies", nargs="+", help="only these (default: the paper's nine)")
     parser.add_argument("--versus", help="measure this revision instead of this tree (bisecting)")
+    parser.add_argument(
+        "--cpu",
+        default="0",
+        help="the CPU both trees' workers run on (default 0; 'any': not pinned)",
+    )
     args = parser.parse_args()
     from swarm_forage.agents.policies import PAPER_POLICIES
 
@@ -138,7 +147,7 @@ def main() -> None:
             readable(other, args.versus)
         mine = other if args.versus else ROOT
         caches = Path(tmp) / "cache-before", Path(tmp) / "cache-after"
-        before, after = worker(tree, caches[0]), worker(mine, caches[1])
+        before, after = worker(tree, caches[0], args.cpu), worker(mine, caches[1], args.cpu)
         label = args.versus or "this tree"
         policies = args.policies or PAPER_POLICIES
 
@@ -165,16 +174,17 @@ def main() -> None:
             totals = [totals[0] + old, totals[1] + new]
             print(f"| {policy} | {old:.1f} s | {new:.1f} s |", flush=True)
         print(f"| **all** | **{totals[0]:.0f} s** | **{totals[1]:.0f} s** |\n")
-        # The speed of one process's compiled code varies by up to a third from process to
-        # process (where its code lands in memory), more than most changes: each tree's
-        # speed is the median over --processes fresh workers of each worker's best.
+        # The speed of one process varies by up to a third from process to process (the
+        # host's load on this machine's vCPUs, for seconds at a time), more than most
+        # changes: each tree's speed is the median over --processes fresh workers of each
+        # worker's best.
         speeds = {key: ([], []) for key in itertools.product(SPEEDS, policies)}
         for k in range(args.processes):
             if k:
                 for proc in (before, after):
                     proc.stdin.close()
                     proc.wait()
-                before, after = worker(tree, caches[0]), worker(mine, caches[1])
+                before, after = worker(tree, caches[0], args.cpu), worker(mine, caches[1], args.cpu)
             for what, policy in speeds:
                 old, new = measured(what, policy)
                 speeds[what, policy][0].append(max(old))

@@ -181,6 +181,53 @@ def _inline_without_copies() -> None:
 _inline_without_copies()
 
 
+# The marker in the compiled name of a function that indexes as C does (``rule``, ``specialise``).
+_C_INDEXED = f"__cidx__{SOURCE_DIGEST}"
+
+
+def _index_as_c() -> None:
+    """Let the rulebook's compiled code index arrays as C does: no wrap of a negative index.
+
+    numba follows Python: ``a[i]`` with a signed ``i`` costs a sign test and a fix-up
+    (``i + len`` when ``i < 0``) on every index, three or four instructions each, dozens in a
+    robot-step, that LLVM can rarely drop (only where it sees ``i >= 0``). The rulebook never
+    counts from the end (``tests/test_jit.py`` runs it with numba's bounds checks on, which then
+    fail on a negative index), so in the functions compiled from the rulebook alone (their
+    compiled name carries ``_C_INDEXED``) an index is taken as it is. Everything else,
+    a policy or metric of your own among it, and any function it is inlined into, indexes as
+    Python does; so does the rulebook in a numba whose ``fix_integer_index`` is another.
+    """
+    from numba.core import types as numba_types
+    from numba.np import arrayobj
+
+    original = arrayobj.fix_integer_index
+    if getattr(original, "_as_c", False):
+        return
+    try:
+        arguments = list(inspect.signature(original).parameters)
+    except (TypeError, ValueError):
+        return
+    if arguments != ["context", "builder", "idxty", "idx", "size"]:
+        return
+
+    def fix_integer_index(context: Any, builder: Any, idxty: Any, idx: Any, size: Any) -> Any:
+        if idxty.signed and _C_INDEXED in builder.function.name:
+            return context.cast(builder, idx, idxty, numba_types.intp)
+        return original(context, builder, idxty, idx, size)
+
+    fix_integer_index._as_c = True  # type: ignore[attr-defined]
+    arrayobj.fix_integer_index = fix_integer_index
+
+
+_index_as_c()
+
+
+def indexes_as_c(fn: Any) -> bool:
+    """Was ``fn`` (a rule or ``specialise``'s) compiled from the rulebook alone, indexing as C
+    does (``_index_as_c``)? False for anything else."""
+    return bool(getattr(fn, "indexes_as_c", False))
+
+
 def _source_file(fn: Callable) -> Path | None:
     target = getattr(fn, "py_func", fn)
     try:
@@ -223,11 +270,17 @@ def rule(fn: Callable | None = None, *, inline: bool = False) -> Any:
     """
     if fn is None:
         return lambda f: rule(f, inline=inline)
-    qualname = f"{fn.__qualname__}__{SOURCE_DIGEST}"
+    as_c = _source_file(fn) in _RULEBOOK
+    qualname = f"{fn.__qualname__}{_C_INDEXED if as_c else '__' + SOURCE_DIGEST}"
     if PLAIN_PYTHON:
-        return _plain(_copy(fn, qualname, fn.__globals__))
+        return _marked(_plain(_copy(fn, qualname, fn.__globals__)), as_c)
     options = {**_OPTIONS, "inline": "always"} if inline else _OPTIONS
-    return numba.njit(cache=True, **options)(_copy(fn, qualname, fn.__globals__))
+    return _marked(numba.njit(cache=True, **options)(_copy(fn, qualname, fn.__globals__)), as_c)
+
+
+def _marked(fn: Any, as_c: bool) -> Any:
+    fn.indexes_as_c = as_c
+    return fn
 
 
 def specialise(
@@ -256,18 +309,21 @@ def specialise(
     bound = _digest_files(extra) + repr(sorted(constants.items())) + repr(names)
     variant = hashlib.sha1(bound.encode()).hexdigest()[:8] + ("_in" if internal else "")
     safe_tag = "".join(c if c.isalnum() else "_" for c in tag)
+    # indexing as C does only if it and everything bound into it are the rulebook's own: the
+    # bound functions are inlined into it, and so is a policy of your own they were bound to
+    as_c = _source_file(fn) in _RULEBOOK and all(map(indexes_as_c, functions.values()))
     # the rulebook's digest comes last, where _prune_stale_cache looks for it
-    qualname = f"{fn.__name__}__{safe_tag}_{variant}__{SOURCE_DIGEST}"
+    qualname = f"{fn.__name__}__{safe_tag}_{variant}{_C_INDEXED if as_c else '__' + SOURCE_DIGEST}"
     cacheable = all(_source_file(g) is not None for g in functions.values())
     namespace = {**fn.__globals__, **globals_}
     if PLAIN_PYTHON:
-        return _plain(_copy(fn, qualname, namespace))
+        return _marked(_plain(_copy(fn, qualname, namespace)), as_c)
     options = dict(_OPTIONS)
     if inline:
         options["inline"] = "always"
     if internal:
         options.update(no_cpython_wrapper=True, no_cfunc_wrapper=True)
-    return numba.njit(cache=cacheable, **options)(_copy(fn, qualname, namespace))
+    return _marked(numba.njit(cache=cacheable, **options)(_copy(fn, qualname, namespace)), as_c)
 
 
 _INTERNAL: dict[Any, Any] = {}

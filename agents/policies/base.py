@@ -28,6 +28,10 @@ To add a policy, write one file with such a class and add one line to ``BUILTIN`
 ``agents/policies/__init__.py``; or call ``swarm_forage.agents.policies.register(MyPolicy)`` from
 your own code, then ``swarm_forage.model.check.check_policy(MyPolicy)``. Both the Mesa model and
 the compiled kernel then run it, and its parameters work everywhere the built-in ones do.
+
+A built-in policy's rules index arrays as C does (``model.jit._index_as_c``): never with a
+negative index, which would read outside the array (``tests/test_jit.py`` runs every built-in
+one with numba's bounds checks on). A policy of your own indexes as Python does.
 """
 
 from __future__ import annotations

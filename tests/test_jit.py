@@ -1,0 +1,111 @@
+"""The rulebook's compiled code indexes as C does (``model.jit._index_as_c``), and safely so."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+from swarm_forage.agents.policies import Policy, register, unregister
+from swarm_forage.model import rules
+from swarm_forage.model.engine import engine
+from swarm_forage.model.jit import indexes_as_c, rule
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@rule
+def at(values, i):
+    """``values[i]``, compiled from outside the rulebook: it indexes as Python does."""
+    return values[i]
+
+
+def test_the_paper_engine_indexes_as_c_and_a_policy_of_your_own_does_not() -> None:
+    paper = engine("greedy")
+    for name in ("advance", "robot_step", "choose", "decide", "learn", "close_run"):
+        assert indexes_as_c(getattr(paper, name)), name
+    assert indexes_as_c(rules.max_q)
+    assert not indexes_as_c(at)
+
+    class Eastward(Policy):
+        """Always EAST: a policy of your own, inlined into the engine's step."""
+
+        NAME = "eastward-c-index"
+
+        @staticmethod
+        @rule
+        def choose(me, sight, params, t, rng):
+            return 2
+
+    register(Eastward)
+    try:
+        own = engine("eastward-c-index")
+        # its choose is inlined into every rule it is bound into: all of them index as Python
+        for name in ("advance", "robot_step", "choose", "decide"):
+            assert not indexes_as_c(getattr(own, name)), name
+    finally:
+        unregister("eastward-c-index")
+
+
+# Run with numba's bounds checks on (a fresh cache: the cached code has none). A negative index
+# is then an IndexError in code that indexes as C does, and the last element in code that
+# indexes as Python does; so the protocols below would fail if the rulebook ever counted from
+# the end, which without the checks would read outside an array.
+BOUNDS_CHECKED = textwrap.dedent(
+    """
+    import numpy as np
+    from swarm_forage.model import rules
+    from swarm_forage.model.kernel import simulate_set
+    from swarm_forage.model.model import ForagingModel
+    from swarm_forage.model.scenario import ForagingScenario
+    from swarm_forage.agents.policies import PAPER_POLICIES
+    from swarm_forage.envs.policy_agent import play_set
+    from tests.test_jit import at
+
+    q = np.arange(2 * 2 * 2 * 4, dtype=np.float64).reshape(2, 2, 2, 4)
+    assert at(np.arange(3), -1) == 2  # outside the rulebook: Python's indexing
+    try:
+        rules.max_q(q, -1, 0, 0)
+    except IndexError:
+        pass
+    else:
+        raise SystemExit("a negative index passed the bounds check in the rulebook")
+    short = {"runs": 2, "steps_per_run": 400}
+    readings = [
+        {},
+        {"map": "second"},
+        {"world": "calibrated"},
+        {"puck_placement": "random"},
+        {"repulsion_scope": "searching", "repulsion_learning": "skipped"},
+        {"available_actions": "free", "reward_timing": "grabbing-deposit"},
+    ]
+    for policy in PAPER_POLICIES:
+        for extra in readings:
+            simulate_set(ForagingScenario(policy=policy, **short, **extra), 7)
+        ForagingModel(scenario=ForagingScenario(policy=policy, runs=1, steps_per_run=60)).run_set()
+    # the envs' learners call the policy's rules from Python, robot by robot
+    play_set("fifo-list", 3, runs=2, steps_per_run=100)
+    print("ok")
+    """
+)
+
+
+def test_the_rulebook_never_indexes_from_the_end(tmp_path: Path) -> None:
+    env = {
+        **os.environ,
+        "NUMBA_BOUNDSCHECK": "1",
+        "NUMBA_CACHE_DIR": str(tmp_path / "cache"),
+        "PYTHONPATH": str(ROOT),
+    }
+    done = subprocess.run(
+        [sys.executable, "-c", BOUNDS_CHECKED],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert done.stdout.strip().endswith("ok")
