@@ -9,10 +9,10 @@ on the paper's set (40 runs x up to 30,000 steps, default scenario, seed 2013); 
 driver's, DataCollector on (2 runs x up to 3,000 steps), best of ``--repeats``, so that both
 see the same machine load. The speeds are asked of ``--processes`` fresh pairs of workers (the
 caches warm by then) and each tree's is the median of its workers' bests. Both trees' workers
-run on one CPU (``--cpu``): on this virtual machine one vCPU can run a third slower than the
-other for a while (the host's other tenants), and an unpinned worker that stays on the slow
-one would count that against its tree. The two trees must give the same runs, or the
-comparison means nothing. A benchmark, not a test.
+run on one CPU (``--cpu``, where the OS can pin them): on this virtual machine one vCPU can
+run a third slower than the other for a while (the host's other tenants), and an unpinned
+worker that stays on the slow one would count that against its tree. The two trees must
+give the same runs, or the comparison means nothing. A benchmark, not a test.
 """
 
 from __future__ import annotations
@@ -129,10 +129,13 @@ def main() -> None:
     )
     parser.add_argument("--policies", nargs="+", help="only these (default: the paper's nine)")
     parser.add_argument("--versus", help="measure this revision instead of this tree (bisecting)")
+    allowed = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
     parser.add_argument(
         "--cpu",
-        default="0",
-        help="the CPU both trees' workers run on (default 0; 'any': not pinned)",
+        default=str(allowed[0]) if allowed else "any",
+        choices=[*map(str, allowed), "any"],
+        help="the CPU both trees' workers run on (default: the first this process may use;"
+        " 'any': not pinned)",
     )
     args = parser.parse_args()
     from swarm_forage.agents.policies import PAPER_POLICIES

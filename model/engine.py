@@ -412,8 +412,8 @@ class Engine:
 #: one engine for both drivers. ``per-policy`` compiles each policy on its own, and the batch
 #: kernel's apart from the Mesa model's: for the kernel alone (no Mesa turn in its loop) and with
 #: the set's readings R4-R6 as constants, each policy and set of readings a compile of its own
-#: (54 s for the nine from an empty cache, against 22 s), for a kernel 10% faster in the median
-#: (README, Speed). The results are the same.
+#: (about a minute for the nine from an empty cache, against 27 s), for a kernel about 10%
+#: faster in the median (README, Speed). The results are the same.
 ENGINE_CHOICES = ("shared", "per-policy")
 
 

@@ -185,7 +185,7 @@ _inline_without_copies()
 _C_INDEXED = f"__cidx__{SOURCE_DIGEST}"
 
 
-def _index_as_c() -> None:
+def _index_as_c() -> bool:
     """Let the rulebook's compiled code index arrays as C does: no wrap of a negative index.
 
     numba follows Python: ``a[i]`` with a signed ``i`` costs a sign test and a fix-up
@@ -196,19 +196,20 @@ def _index_as_c() -> None:
     compiled name carries ``_C_INDEXED``) an index is taken as it is. Everything else,
     a policy or metric of your own among it, and any function it is inlined into, indexes as
     Python does; so does the rulebook in a numba whose ``fix_integer_index`` is another.
+    Returns whether it is installed.
     """
     from numba.core import types as numba_types
     from numba.np import arrayobj
 
     original = arrayobj.fix_integer_index
     if getattr(original, "_as_c", False):
-        return
+        return True
     try:
         arguments = list(inspect.signature(original).parameters)
     except (TypeError, ValueError):
-        return
+        return False
     if arguments != ["context", "builder", "idxty", "idx", "size"]:
-        return
+        return False
 
     def fix_integer_index(context: Any, builder: Any, idxty: Any, idx: Any, size: Any) -> Any:
         if idxty.signed and _C_INDEXED in builder.function.name:
@@ -217,9 +218,11 @@ def _index_as_c() -> None:
 
     fix_integer_index._as_c = True  # type: ignore[attr-defined]
     arrayobj.fix_integer_index = fix_integer_index
+    return True
 
 
-_index_as_c()
+# compiled code only: plain Python (NUMBA_DISABLE_JIT) indexes as Python does
+_INDEXING_AS_C = not numba.config.DISABLE_JIT and _index_as_c()
 
 
 def indexes_as_c(fn: Any) -> bool:
@@ -279,8 +282,13 @@ def rule(fn: Callable | None = None, *, inline: bool = False) -> Any:
 
 
 def _marked(fn: Any, as_c: bool) -> Any:
-    fn.indexes_as_c = as_c
+    fn.indexes_as_c = as_c and _INDEXING_AS_C
     return fn
+
+
+def _inlined(fn: Any) -> bool:
+    """Is ``fn`` inlined into its compiled callers at numba's level (``inline="always"``)?"""
+    return getattr(fn, "targetoptions", {}).get("inline") == "always"
 
 
 def specialise(
@@ -309,9 +317,12 @@ def specialise(
     bound = _digest_files(extra) + repr(sorted(constants.items())) + repr(names)
     variant = hashlib.sha1(bound.encode()).hexdigest()[:8] + ("_in" if internal else "")
     safe_tag = "".join(c if c.isalnum() else "_" for c in tag)
-    # indexing as C does only if it and everything bound into it are the rulebook's own: the
-    # bound functions are inlined into it, and so is a policy of your own they were bound to
-    as_c = _source_file(fn) in _RULEBOOK and all(map(indexes_as_c, functions.values()))
+    # indexing as C does only if it and everything inlined into it are the rulebook's own: a
+    # bound function that is inlined brings its code (and a policy of your own bound into it)
+    # into this one; one that is called (``internal``, a plain rule) keeps its own indexing
+    as_c = _source_file(fn) in _RULEBOOK and all(
+        indexes_as_c(g) or not _inlined(g) for g in functions.values()
+    )
     # the rulebook's digest comes last, where _prune_stale_cache looks for it
     qualname = f"{fn.__name__}__{safe_tag}_{variant}{_C_INDEXED if as_c else '__' + SOURCE_DIGEST}"
     cacheable = all(_source_file(g) is not None for g in functions.values())

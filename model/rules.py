@@ -90,7 +90,8 @@ def activation_order(order, rng):
 def best_action(values, allowed, rng):
     """Index of the largest of ``values[a]`` over actions in the bit mask ``allowed``.
 
-    Ties break uniformly at random (one draw, only when there is a tie); -1 if none is allowed.
+    Ties break uniformly at random (one draw, only when there is a tie); -1 if none is allowed,
+    the first allowed if every allowed value is NaN.
     All four allowed (the usual case) is a branch of its own, where the mask is a constant.
     """
     if allowed == ALL_ACTIONS:
@@ -112,6 +113,11 @@ def _best_among(values, allowed, rng):
             elif v == best:
                 ties += 1
     if ties == 0:
+        # none allowed (-1), or every allowed value NaN, which has no largest: the first allowed
+        # (never -1 for a caller to index with)
+        for a in range(N_ACTIONS):
+            if allowed & (1 << a):
+                return a
         return -1
     pick = random_index(ties, rng) if ties > 1 else 0
     for a in range(N_ACTIONS):

@@ -8,10 +8,17 @@ import sys
 import textwrap
 from pathlib import Path
 
+import pytest
+from numba.np import arrayobj
+
 from swarm_forage.agents.policies import Policy, register, unregister
 from swarm_forage.model import rules
 from swarm_forage.model.engine import engine
-from swarm_forage.model.jit import indexes_as_c, rule
+from swarm_forage.model.jit import PLAIN_PYTHON, indexes_as_c, rule
+from swarm_forage.model.metrics import Metric, register_metric, unregister_metric
+from swarm_forage.model.state import REPULSIONS
+
+pytestmark = pytest.mark.skipif(PLAIN_PYTHON, reason="plain Python indexes as Python does")
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -22,7 +29,13 @@ def at(values, i):
     return values[i]
 
 
+@rule
+def repulsions(sim):
+    return float(sim.floor.tally[REPULSIONS])
+
+
 def test_the_paper_engine_indexes_as_c_and_a_policy_of_your_own_does_not() -> None:
+    assert arrayobj.fix_integer_index._as_c  # installed in this numba
     paper = engine("greedy")
     for name in ("advance", "robot_step", "choose", "decide", "learn", "close_run"):
         assert indexes_as_c(getattr(paper, name)), name
@@ -47,6 +60,17 @@ def test_the_paper_engine_indexes_as_c_and_a_policy_of_your_own_does_not() -> No
             assert not indexes_as_c(getattr(own, name)), name
     finally:
         unregister("eastward-c-index")
+
+
+def test_a_metric_of_your_own_indexes_as_python_and_leaves_the_engine_as_c() -> None:
+    """A metric's rule is called, not inlined: only it indexes as Python does."""
+    register_metric(Metric("repulsions_c_index", repulsions, "repulsions", "moves repelled"))
+    try:
+        own = engine("greedy")
+        assert indexes_as_c(own.advance) and indexes_as_c(own.robot_step)
+        assert not indexes_as_c(repulsions)
+    finally:
+        unregister_metric("repulsions_c_index")
 
 
 # Run with numba's bounds checks on (a fresh cache: the cached code has none). A negative index
@@ -84,9 +108,14 @@ BOUNDS_CHECKED = textwrap.dedent(
     for policy in PAPER_POLICIES:
         for extra in readings:
             simulate_set(ForagingScenario(policy=policy, **short, **extra), 7)
-        ForagingModel(scenario=ForagingScenario(policy=policy, runs=1, steps_per_run=60)).run_set()
-    # the envs' learners call the policy's rules from Python, robot by robot
-    play_set("fifo-list", 3, runs=2, steps_per_run=100)
+        # the event log and the trace; a swarm whose repulsion scans cells, not robots
+        simulate_set(ForagingScenario(policy=policy, **short), 7, trace_every=5, events=True)
+        simulate_set(ForagingScenario(policy=policy, robots=30, runs=1, steps_per_run=200), 7)
+        for extra in (readings[0], readings[-1], readings[-2]):
+            mesa = ForagingScenario(policy=policy, runs=1, steps_per_run=60, **extra)
+            ForagingModel(scenario=mesa).run_set()
+        # the envs' learners call the policy's rules from Python, robot by robot
+        play_set(policy, 3, runs=1, steps_per_run=60)
     print("ok")
     """
 )
@@ -95,6 +124,9 @@ BOUNDS_CHECKED = textwrap.dedent(
 def test_the_rulebook_never_indexes_from_the_end(tmp_path: Path) -> None:
     env = {
         **os.environ,
+        # the shared engine, which the drivers run by default (the per-policy engines bind
+        # the same rules)
+        "SWARM_FORAGE_ENGINES": "shared",
         "NUMBA_BOUNDSCHECK": "1",
         "NUMBA_CACHE_DIR": str(tmp_path / "cache"),
         "PYTHONPATH": str(ROOT),

@@ -318,9 +318,15 @@ def test_cached_code_of_older_rulebooks_is_dropped_and_this_ones_kept(
     folder = tmp_path / "numba" / "some_module"
     folder.mkdir(parents=True)
     ours = f"advance__metrics_0a1b2c3d4e_5f6a7b8c__{jit.SOURCE_DIGEST}-120.py313"
+    # a function that indexes as C does has a marker before the digest (jit._C_INDEXED)
+    ours_c = f"advance__paper_5f6a7b8c{jit._C_INDEXED}-121.py313"
     names = {
-        "ours": [f"{ours}.nbi", f"{ours}.1.nbc"],
-        "older": ["advance__r0123456789a-120.py313.nbi", "advance__52547266e349-120.py313.nbi"],
+        "ours": [f"{ours}.nbi", f"{ours}.1.nbc", f"{ours_c}.nbi"],
+        "older": [
+            "advance__r0123456789a-120.py313.nbi",
+            "advance__52547266e349-120.py313.nbi",
+            "advance__paper_5f6a7b8c__cidx__r0123456789a-121.py313.nbi",
+        ],
         "undigested": ["helper-12.py313.nbi"],
     }
     for name in [n for group in names.values() for n in group]:

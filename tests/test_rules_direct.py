@@ -495,6 +495,15 @@ def test_best_action_breaks_ties_by_one_draw_among_the_allowed():
     assert rules.best_action(values, 0b0000, np.random.default_rng(0)) == -1  # none allowed
 
 
+def test_best_action_among_nan_values_is_the_first_allowed_never_minus_one():
+    """A Q-table a user filled with NaN has no largest value: an action, never -1, which
+    simulated annealing would index Q with (outside it: compiled rules index as C does)."""
+    nan = np.full(4, np.nan)
+    assert rules.best_action(nan, 0b0110, np.random.default_rng(0)) == 1
+    assert rules.best_action(nan, rules.ALL_ACTIONS, np.random.default_rng(0)) == 0
+    assert rules.best_action(nan, 0, np.random.default_rng(0)) == -1
+
+
 def test_random_member_draws_among_the_allowed_actions():
     for seed in range(20):
         u = draws(seed, 1)[0]

@@ -29,9 +29,12 @@ To add a policy, write one file with such a class and add one line to ``BUILTIN`
 your own code, then ``swarm_forage.model.check.check_policy(MyPolicy)``. Both the Mesa model and
 the compiled kernel then run it, and its parameters work everywhere the built-in ones do.
 
-A built-in policy's rules index arrays as C does (``model.jit._index_as_c``): never with a
-negative index, which would read outside the array (``tests/test_jit.py`` runs every built-in
-one with numba's bounds checks on). A policy of your own indexes as Python does.
+The rules in this folder and ``model/`` index arrays as C does (``model.jit._index_as_c``):
+never with a negative index, which would read outside the array (``tests/test_jit.py`` runs
+the policies in ``BUILTIN`` with numba's bounds checks on); a file added here is one of them.
+The rules of a policy of your own index as Python does; the built-in rules they call
+(``best_action``, ``max_q``...) still index as C does, and so does a subclass of a built-in
+policy that keeps its rules.
 """
 
 from __future__ import annotations
