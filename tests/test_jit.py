@@ -11,12 +11,13 @@ from pathlib import Path
 import pytest
 from numba.np import arrayobj
 
-from swarm_forage.agents.policies import Policy, register, unregister
+from swarm_forage.agents.policies import register, unregister
 from swarm_forage.model import rules
 from swarm_forage.model.engine import engine
 from swarm_forage.model.jit import PLAIN_PYTHON, indexes_as_c, rule
 from swarm_forage.model.metrics import Metric, register_metric, unregister_metric
 from swarm_forage.model.state import REPULSIONS
+from tests.test_policies import policy_of
 
 pytestmark = pytest.mark.skipif(PLAIN_PYTHON, reason="plain Python indexes as Python does")
 
@@ -42,24 +43,15 @@ def test_the_paper_engine_indexes_as_c_and_a_policy_of_your_own_does_not() -> No
     assert indexes_as_c(rules.max_q)
     assert not indexes_as_c(at)
 
-    class Eastward(Policy):
-        """Always EAST: a policy of your own, inlined into the engine's step."""
-
-        NAME = "eastward-c-index"
-
-        @staticmethod
-        @rule
-        def choose(me, sight, params, t, rng):
-            return 2
-
-    register(Eastward)
+    # a policy of your own (always NORTH), inlined into its engine's step
+    register(policy_of(NAME="northward-c-index"))
     try:
-        own = engine("eastward-c-index")
+        own = engine("northward-c-index")
         # its choose is inlined into every rule it is bound into: all of them index as Python
         for name in ("advance", "robot_step", "choose", "decide"):
             assert not indexes_as_c(getattr(own, name)), name
     finally:
-        unregister("eastward-c-index")
+        unregister("northward-c-index")
 
 
 def test_a_metric_of_your_own_indexes_as_python_and_leaves_the_engine_as_c() -> None:
