@@ -221,10 +221,6 @@ def _index_as_c() -> bool:
     return True
 
 
-# compiled code only: plain Python (NUMBA_DISABLE_JIT) indexes as Python does
-_INDEXING_AS_C = not numba.config.DISABLE_JIT and _index_as_c()
-
-
 def indexes_as_c(fn: Any) -> bool:
     """Was ``fn`` (a rule or ``specialise``'s) compiled from the rulebook alone, indexing as C
     does (``_index_as_c``)? False for anything else."""
@@ -253,6 +249,10 @@ def _copy(fn: Callable, qualname: str, namespace: dict[str, Any]) -> types.Funct
 PLAIN_PYTHON = bool(numba.config.DISABLE_JIT)
 
 
+# compiled code only: plain Python indexes as Python does
+_INDEXING_AS_C = not PLAIN_PYTHON and _index_as_c()
+
+
 def _plain(fn: types.FunctionType) -> types.FunctionType:
     fn.py_func = fn  # type: ignore[attr-defined]
     return fn
@@ -274,11 +274,17 @@ def rule(fn: Callable | None = None, *, inline: bool = False) -> Any:
     if fn is None:
         return lambda f: rule(f, inline=inline)
     as_c = _source_file(fn) in _RULEBOOK
-    qualname = f"{fn.__qualname__}{_C_INDEXED if as_c else '__' + SOURCE_DIGEST}"
+    qualname = _digested(fn.__qualname__, as_c)
     if PLAIN_PYTHON:
         return _marked(_plain(_copy(fn, qualname, fn.__globals__)), as_c)
     options = {**_OPTIONS, "inline": "always"} if inline else _OPTIONS
     return _marked(numba.njit(cache=True, **options)(_copy(fn, qualname, fn.__globals__)), as_c)
+
+
+def _digested(name: str, as_c: bool) -> str:
+    """A compiled function's name: ``name``, the marker if it indexes as C does, the rulebook's
+    digest last (where ``_prune_stale_cache`` looks for it)."""
+    return f"{name}{_C_INDEXED if as_c else '__' + SOURCE_DIGEST}"
 
 
 def _marked(fn: Any, as_c: bool) -> Any:
@@ -323,8 +329,7 @@ def specialise(
     as_c = _source_file(fn) in _RULEBOOK and all(
         indexes_as_c(g) or not _inlined(g) for g in functions.values()
     )
-    # the rulebook's digest comes last, where _prune_stale_cache looks for it
-    qualname = f"{fn.__name__}__{safe_tag}_{variant}{_C_INDEXED if as_c else '__' + SOURCE_DIGEST}"
+    qualname = _digested(f"{fn.__name__}__{safe_tag}_{variant}", as_c)
     cacheable = all(_source_file(g) is not None for g in functions.values())
     namespace = {**fn.__globals__, **globals_}
     if PLAIN_PYTHON:

@@ -89,7 +89,7 @@ BOUNDS_CHECKED = textwrap.dedent(
     else:
         raise SystemExit("a negative index passed the bounds check in the rulebook")
     short = {"runs": 2, "steps_per_run": 400}
-    readings = [
+    variants = [
         {},
         {"map": "second"},
         {"world": "calibrated"},
@@ -98,12 +98,12 @@ BOUNDS_CHECKED = textwrap.dedent(
         {"available_actions": "free", "reward_timing": "grabbing-deposit"},
     ]
     for policy in PAPER_POLICIES:
-        for extra in readings:
+        for extra in variants:
             simulate_set(ForagingScenario(policy=policy, **short, **extra), 7)
         # the event log and the trace; a swarm whose repulsion scans cells, not robots
         simulate_set(ForagingScenario(policy=policy, **short), 7, trace_every=5, events=True)
         simulate_set(ForagingScenario(policy=policy, robots=30, runs=1, steps_per_run=200), 7)
-        for extra in (readings[0], readings[-1], readings[-2]):
+        for extra in (variants[0], variants[-1], variants[-2]):
             mesa = ForagingScenario(policy=policy, runs=1, steps_per_run=60, **extra)
             ForagingModel(scenario=mesa).run_set()
         # the envs' learners call the policy's rules from Python, robot by robot
