@@ -37,12 +37,22 @@ MODES = [
 ]
 
 
+# PettingZoo warns of an observation of all zeros, often a bug; here it is a true one: a robot
+# on open floor, not carrying, sees no wall, puck, robot or home in its local view, and the
+# state (x, z, G) of a robot in cell (0, 0) without a puck is (0, 0, 0).
+ALL_ZEROS_IS_TRUE = pytest.mark.filterwarnings(
+    "ignore:Observation numpy array is all zeros:UserWarning"
+)
+
+
+@ALL_ZEROS_IS_TRUE
 @pytest.mark.parametrize("options", MODES, ids=["state", "local", "deferred"])
 def test_pettingzoo_api_test(options):
     env = foraging_v0.env(**options, steps_per_run=900)
     api_test(env, num_cycles=1000)
 
 
+@ALL_ZEROS_IS_TRUE
 @pytest.mark.parametrize("observation", ["state", "local"])
 def test_pettingzoo_parallel_api_test(observation):
     parallel_api_test(foraging_v0.parallel_env(observation=observation), num_cycles=1000)
