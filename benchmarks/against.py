@@ -150,7 +150,12 @@ def main() -> None:
             readable(other, args.versus)
         mine = other if args.versus else ROOT
         caches = Path(tmp) / "cache-before", Path(tmp) / "cache-after"
-        before, after = worker(tree, caches[0], args.cpu), worker(mine, caches[1], args.cpu)
+
+        def workers() -> tuple[subprocess.Popen, subprocess.Popen]:
+            """A fresh worker for each tree, both on ``--cpu``, each on its own cache."""
+            return worker(tree, caches[0], args.cpu), worker(mine, caches[1], args.cpu)
+
+        before, after = workers()
         label = args.versus or "this tree"
         policies = args.policies or PAPER_POLICIES
 
@@ -187,7 +192,7 @@ def main() -> None:
                 for proc in (before, after):
                     proc.stdin.close()
                     proc.wait()
-                before, after = worker(tree, caches[0], args.cpu), worker(mine, caches[1], args.cpu)
+                before, after = workers()
             for what, policy in speeds:
                 old, new = measured(what, policy)
                 speeds[what, policy][0].append(max(old))
