@@ -65,6 +65,15 @@ WORKER = textwrap.dedent(
             simulate_set(tiny, 0)
             ForagingModel(scenario=tiny).run_set()
             answer = {"seconds": time.perf_counter() - start, "check": [], "source": source}
+        elif what == "tier":  # what forage compiles in the background after the first use
+            try:
+                from swarm_forage.experiments import tiers
+            except ImportError:  # a tree without a second tier
+                answer = {"seconds": None, "check": [], "source": source}
+            else:
+                start = time.perf_counter()
+                list(tiers.compile_kinds([tiers.kind_fields(tiny)]))
+                answer = {"seconds": time.perf_counter() - start, "check": [], "source": source}
         else:
             simulate_set(tiny, 0)
             best, runs = float("inf"), None
@@ -80,6 +89,15 @@ WORKER = textwrap.dedent(
             steps = int(runs["steps"].sum()) * scenario.robots
             check = runs[["steps", "pucks_home", "collisions"]].to_numpy().sum(axis=0).tolist()
             answer = {"rate": steps / best, "check": check, "source": source}
+            if what == "kernel":  # which engine the kernel ran (SWARM_FORAGE_ENGINES)
+                try:
+                    from swarm_forage.model.engine import engine, kernel_engine
+                    from swarm_forage.model.setup import readings
+                except ImportError:
+                    pass
+                else:
+                    shared = kernel_engine(policy, readings(scenario)) is engine(policy)
+                    answer["ran"] = "the shared engine" if shared else "the policy's own engine"
         print(json.dumps(answer), flush=True)
     """
 )
@@ -159,6 +177,8 @@ def main() -> None:
         label = args.versus or "this tree"
         policies = args.policies or PAPER_POLICIES
 
+        ran: dict[str, set] = {}  # which engines this tree's kernel ran (the "ran" answers)
+
         def measured(what: str, policy: str) -> tuple[list[float], list[float]]:
             old, new = [], []
             for _ in range(1 if what == "compile" else args.rounds):
@@ -172,6 +192,7 @@ def main() -> None:
                 key = "seconds" if what == "compile" else "rate"
                 old.append(a[key])
                 new.append(b[key])
+                ran.setdefault(what, set()).add(b.get("ran"))
             return old, new
 
         print("cold compile (kernel and Mesa model, empty numba cache), in policy order")
@@ -182,6 +203,15 @@ def main() -> None:
             totals = [totals[0] + old, totals[1] + new]
             print(f"| {policy} | {old:.1f} s | {new:.1f} s |", flush=True)
         print(f"| **all** | **{totals[0]:.0f} s** | **{totals[1]:.0f} s** |\n")
+        # SWARM_FORAGE_ENGINES=tiered: the policies' own kernel engines, which forage compiles
+        # in the background after the first use, compiled here in the worker and timed
+        seconds = [ask(after, "tier", policy)["seconds"] for policy in policies]
+        if None not in seconds:
+            print(f"{label}: the own kernel engines' compile (second tier, in the background)")
+            print("| policy | seconds |\n|---|---|")
+            for policy, took in zip(policies, seconds, strict=True):
+                print(f"| {policy} | {took:.1f} s |")
+            print(f"| **all** | **{sum(seconds):.0f} s** |\n", flush=True)
         # The speed of one process varies by up to a third from process to process (the
         # host's load on this machine's vCPUs, for seconds at a time), more than most
         # changes: each tree's speed is the median over --processes fresh workers of each
@@ -212,7 +242,9 @@ def main() -> None:
                     f"| {changes[-1]:+.1%} |",
                     flush=True,
                 )
-            print(f"| **median** | | | **{statistics.median(changes):+.1%}** |\n")
+            print(f"| **median** | | | **{statistics.median(changes):+.1%}** |")
+            engines = sorted(e for e in ran.get(what, ()) if e)
+            print(f"{label} ran {' and '.join(engines)}\n" if engines else "")
         for proc in (before, after):
             proc.stdin.close()
             proc.wait()

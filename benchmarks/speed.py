@@ -24,13 +24,16 @@ from pathlib import Path
 import numpy as np
 
 from swarm_forage.agents.policies import PAPER_POLICIES
+from swarm_forage.experiments import tiers
 from swarm_forage.experiments.protocol import warm_up
 from swarm_forage.model import ForagingModel
 from swarm_forage.model.arena import Arena
 from swarm_forage.model.declarations import DEFAULT_ROOT_SEED
+from swarm_forage.model.engine import engine, engine_choice, kernel_engine
 from swarm_forage.model.kernel import simulate_set
 from swarm_forage.model.layout import register_arena
 from swarm_forage.model.scenario import ForagingScenario
+from swarm_forage.model.setup import readings
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -157,6 +160,16 @@ def scaling(density: float = 0.1, budget: int = 6_000_000) -> list[dict]:
     return rows
 
 
+def kernel_ran() -> str:
+    """Which engines the kernel runs the nine on here (``SWARM_FORAGE_ENGINES``)."""
+    default = ForagingScenario()
+    own = {kernel_engine(p, readings(default)) is not engine(p) for p in PAPER_POLICIES}
+    return {
+        frozenset({True}): "each policy's own engine",
+        frozenset({False}): "the shared engine",
+    }.get(frozenset(own), "the shared engine for some policies, their own for others")
+
+
 def thousand_robots() -> float:
     """1,000 robots, 100 x 100 cells, 500 pucks, starting at home and around it."""
     register_arena("bench-1000", Arena.open_field(100, 100, home=10, pucks=500))
@@ -183,6 +196,12 @@ def main() -> None:
         f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
         f"Python {platform.python_version()}, numpy {np.__version__}"
     )
+    if engine_choice() == "tiered":  # the kernel's rows on the engines it runs once warm
+        print("SWARM_FORAGE_ENGINES=tiered: the policies' own kernel engines, compiled first")
+        kinds = [tiers.kind_fields(ForagingScenario(policy=p)) for p in PAPER_POLICIES]
+        for line in tiers.compile_kinds(kinds):
+            print(f"  {line}", flush=True)
+    print(f"the kernel runs {kernel_ran()}")
     runs, steps = (2, 3000) if args.quick else (5, 30_000)
     print("Robot-steps per second on one core, default scenario, seed 2013: the Mesa driver")
     print(f"and the kernel on the same set ({runs} runs x up to {steps} steps); the kernel alone")

@@ -129,10 +129,9 @@ def compiled(item: str | ForagingScenario, engine: str = "kernel") -> bool:
     writes once it has compiled it. True where nothing compiles (``NUMBA_DISABLE_JIT``) or the
     question cannot be asked of this numba.
     """
-    try:
-        return bool(_advance(_tiny(item), engine)._cache._cache_file._load_index())
-    except AttributeError:
-        return True
+    from swarm_forage.model.jit import on_disk
+
+    return on_disk(_advance(_tiny(item), engine)) is not False
 
 
 def warm_up(
@@ -150,9 +149,16 @@ def warm_up(
     the nine with ``SWARM_FORAGE_ENGINES=per-policy`` (and there the kernel's, for each set of
     readings R4-R6 the items have). With ``say``, each compile gets a line on stderr (seconds,
     once), so that a progress bar started afterwards times only the work.
+
+    With ``SWARM_FORAGE_ENGINES=tiered`` (the default) the kernel's items also get their
+    policies' own kernel engines, the faster second tier, compiled in a background process on
+    idle CPU (``experiments.tiers``, started after the compiles here), and with ``say`` a line
+    that says so; the kernel runs each once it is in numba's cache.
     """
+    from swarm_forage.experiments import tiers
     from swarm_forage.model.engine import engine_choice, shares_engine
 
+    items = list(items)
     seen: set[int] = set()  # engines met already, by their compiled entry's identity
     for item in items:
         tiny = _tiny(item)
@@ -171,6 +177,15 @@ def warm_up(
             _say(say, f" {time.perf_counter() - start:.0f} s")
         elif here:
             _tiny_set(tiny, engine)
+    # after the compile above, which it would slow down (two vCPUs may share one core)
+    later = tiers.launch(items) if engine == "kernel" else []
+    if later:
+        names = ", ".join(dict.fromkeys(t.policy + _readings_named(t) for t in later))
+        _say(
+            say,
+            f"compiling the faster kernel code of {names} in the background on idle CPU, "
+            "first use only (about 5 s each; sets run on the shared code until then)",
+        )
 
 
 def compile_kinds(tasks: Iterable[SetTask]) -> list[ForagingScenario]:

@@ -13,8 +13,11 @@ drivers, and for all of the paper's nine policies together, whose rules sit behi
 ``params.policy`` (``PaperParams``; a well-predicted branch a decision). A policy registered
 from your own code gets an engine of its own, the same templates bound to it alone. numba
 caches them on disk: the first compile takes about half a minute, later processes load it.
-With ``SWARM_FORAGE_ENGINES=per-policy`` the batch kernel runs a ``kernel_engine`` instead: one
-policy's, for the kernel alone, a set's readings compiled in as constants.
+The batch kernel has a faster engine too, ``kernel_engine``: one policy's, for the kernel alone,
+a set's readings compiled in as constants, at a compile of its own (about 5 s) for each policy
+and set of readings. By default (``SWARM_FORAGE_ENGINES=tiered``) the kernel runs it once numba's
+cache holds it and the shared engine until then, the way a JIT tiers up: ``forage`` compiles
+it in the background (``experiments.tiers``). The results are the same on either.
 """
 
 from __future__ import annotations
@@ -31,7 +34,7 @@ import numpy as np
 from swarm_forage.agents.policies import PAPER_POLICIES, Policy, get_policy
 from swarm_forage.model import rules
 from swarm_forage.model.fastcall import generator
-from swarm_forage.model.jit import internal, prefetch, rule, specialise
+from swarm_forage.model.jit import internal, on_disk, prefetch, rule, specialise
 from swarm_forage.model.metrics import METRICS, compose
 from swarm_forage.model.rules import (
     activation_order,
@@ -408,18 +411,20 @@ class Engine:
     advance: Any  # (sim, params, out, handle) -> runs written: what the drivers run
 
 
-#: What ``SWARM_FORAGE_ENGINES`` may say: ``shared`` (the default) compiles the paper's nine as
-#: one engine for both drivers. ``per-policy`` compiles each policy on its own, and the batch
-#: kernel's apart from the Mesa model's: for the kernel alone (no Mesa turn in its loop) and with
-#: the set's readings R4-R6 as constants, each policy and set of readings a compile of its own
-#: (about a minute for the nine from an empty cache, against 27 s), for a kernel about 10%
-#: faster in the median (README, Speed). The results are the same.
-ENGINE_CHOICES = ("shared", "per-policy")
+#: What ``SWARM_FORAGE_ENGINES`` may say. ``shared`` compiles the paper's nine as one engine for
+#: both drivers. ``per-policy`` compiles each policy on its own, and the batch kernel's apart
+#: from the Mesa model's: for the kernel alone (no Mesa turn in its loop) and with the set's
+#: readings R4-R6 as constants, each policy and set of readings a compile of its own (about a
+#: minute for the nine from an empty cache, against 25 s), for a kernel about 10% faster in the
+#: median (README, Speed). ``tiered`` (the default) is the shared engine for both drivers, and
+#: for the kernel a paper policy's own engine wherever numba's cache holds it already (compiled
+#: in the background, ``experiments.tiers``). The results are the same in all three.
+ENGINE_CHOICES = ("tiered", "shared", "per-policy")
 
 
 def engine_choice() -> str:
-    """``SWARM_FORAGE_ENGINES``'s value (``ENGINE_CHOICES``; ``shared`` when unset)."""
-    choice = os.environ.get("SWARM_FORAGE_ENGINES", "shared")
+    """``SWARM_FORAGE_ENGINES``'s value (``ENGINE_CHOICES``; ``tiered`` when unset)."""
+    choice = os.environ.get("SWARM_FORAGE_ENGINES", "tiered")
     if choice not in ENGINE_CHOICES:
         raise ValueError(
             f"SWARM_FORAGE_ENGINES={choice!r} is not one of {', '.join(ENGINE_CHOICES)}"
@@ -428,8 +433,9 @@ def engine_choice() -> str:
 
 
 def shares_engine(policy: type[Policy] | str) -> bool:
-    """Does ``policy`` run on the paper's shared engine (here, with ``SWARM_FORAGE_ENGINES``)?"""
-    return engine_choice() == "shared" and get_policy(policy) in _PAPER
+    """Does ``policy`` run on the paper's shared engine (here, with ``SWARM_FORAGE_ENGINES``)?
+    In ``tiered``, the Mesa model's does; the kernel's may be its own (``kernel_engine``)."""
+    return engine_choice() != "per-policy" and get_policy(policy) in _PAPER
 
 
 def engine(policy: type[Policy] | str) -> Engine:
@@ -445,11 +451,24 @@ def kernel_engine(policy: type[Policy] | str, readings: Readings) -> Engine:
     """The engine the batch kernel runs ``policy`` on, in a set with these ``readings``.
 
     ``engine(policy)``, which the Mesa model runs too; with ``SWARM_FORAGE_ENGINES=per-policy``
-    one of the policy's own compiled for the kernel alone, its ``advance`` without the Mesa
-    model's turn and its step with ``readings`` as constants (the same rules, bound otherwise).
+    ``own_kernel_engine``: the policy's own, for the kernel alone. ``tiered`` (the default):
+    the policy's own where numba's cache holds it already (it is not compiled here: see
+    ``experiments.tiers``), else ``engine(policy)``.
     """
-    if engine_choice() == "shared":
+    choice = engine_choice()
+    if choice == "shared" or (choice == "tiered" and get_policy(policy) not in _PAPER):
         return engine(policy)
+    own = own_kernel_engine(policy, readings)
+    if choice == "per-policy" or on_disk(own.advance):
+        return own
+    return engine(policy)
+
+
+def own_kernel_engine(policy: type[Policy] | str, readings: Readings) -> Engine:
+    """``policy``'s own engine for the batch kernel in a set with these ``readings``: its
+    ``advance`` without the Mesa model's turn, its step with ``readings`` as constants (the same
+    rules, bound otherwise). Built whatever ``SWARM_FORAGE_ENGINES`` says; compiled on first
+    call."""
     return _engine(get_policy(policy), _metric_rules(), False, Readings(*readings))
 
 

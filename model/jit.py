@@ -90,6 +90,23 @@ if _CACHE_DIR is not None and not os.environ.get("NUMBA_CACHE_DIR"):
     numba.config.CACHE_DIR = str(_CACHE_DIR)
 
 
+def on_disk(dispatcher: Any) -> bool | None:
+    """Does numba's on-disk cache hold compiled code of ``dispatcher`` (for this rulebook: the
+    names hold its digest)? Asked of the cache index numba writes once it has compiled, so it
+    compiles nothing and costs a file read. None where it cannot be asked: no JIT
+    (``NUMBA_DISABLE_JIT``), or a numba whose cache reads otherwise."""
+    try:
+        return bool(dispatcher._cache._cache_file._load_index())
+    except AttributeError:
+        return None
+
+
+def lock_dir() -> Path:
+    """Where processes that compile for the cache take turns (``experiments.tiers``): the cache
+    folder, or beside the sources when numba caches there."""
+    return _CACHE_DIR if _CACHE_DIR is not None else _PACKAGE / "model" / "__pycache__"
+
+
 def _prune_stale_cache() -> None:
     """Drop cached compilations of older versions of the rulebook (their names hold a digest)."""
     if _CACHE_DIR is None:

@@ -2,10 +2,17 @@
 
 from __future__ import annotations
 
+import os
 from typing import Any
 
 import numpy as np
 import pytest
+
+# The suite runs the shared engine unless a test says otherwise: by default (``tiered``) the
+# kernel would run a policy's own engine wherever an earlier test had left one in the cache,
+# and ``forage`` would start background compiles beside the tests. The tests of ``tiered``
+# set it themselves (tests/test_tiers.py); the engines it picks between are proved identical.
+os.environ.setdefault("SWARM_FORAGE_ENGINES", "shared")
 
 from swarm_forage.model.arena import Arena
 from swarm_forage.model.engine import BEGIN_SET, MEASURE, TURN, as_move, output

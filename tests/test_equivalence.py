@@ -79,7 +79,7 @@ def test_per_policy_kernels_with_the_readings_compiled_in_agree_with_the_mesa_mo
     }
     scenario = ForagingScenario(policy="greedy", runs=3, steps_per_run=1000, **flipped)
     default = ForagingScenario(policy="greedy", runs=3, steps_per_run=1000)
-    monkeypatch.delenv("SWARM_FORAGE_ENGINES", raising=False)
+    monkeypatch.setenv("SWARM_FORAGE_ENGINES", "shared")
     shared = simulate_set(scenario, 7, trace_every=5, events=True)
     assert not shared.runs.equals(simulate_set(default, 7).runs)  # the readings matter here
     monkeypatch.setenv("SWARM_FORAGE_ENGINES", "per-policy")

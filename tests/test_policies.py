@@ -468,7 +468,8 @@ def test_a_paper_policy_on_its_own_engine_runs_the_set_the_shared_engine_runs(mo
     assert np.array_equal(own.trace, shared.trace) and np.array_equal(own.q, shared.q)
     assert np.array_equal(own.memory, shared.memory)
     monkeypatch.setenv("SWARM_FORAGE_ENGINES", "fastest")
-    with pytest.raises(ValueError, match="SWARM_FORAGE_ENGINES='fastest' is not one of shared"):
+    refused = "SWARM_FORAGE_ENGINES='fastest' is not one of tiered, shared, per-policy"
+    with pytest.raises(ValueError, match=refused):
         engine("fifo-list")
 
 

@@ -952,7 +952,7 @@ def test_per_policy_kernels_compile_once_for_each_set_of_readings_and_say_so(
     protocol.warm_up(kinds, "mesa")
     assert [c[0] for c in compiles] == ["greedy", "random"]
     # the shared engine reads them too: one compile for all
-    monkeypatch.delenv("SWARM_FORAGE_ENGINES")
+    monkeypatch.setenv("SWARM_FORAGE_ENGINES", "shared")
     compiles.clear()
     protocol.warm_up(kinds)
     assert compiles == [greedy]
