@@ -22,11 +22,18 @@ import numpy as np
 import pandas as pd
 
 from swarm_forage.errors import UsageError
+from swarm_forage.experiments import tiers
 from swarm_forage.experiments.plugins import load_plugins
 from swarm_forage.experiments.tables import tidy_runs
+
+# A set of one step on the code an item's sets run on, its readings named, and that set run
+# (which compiles the code, or loads it from numba's cache): shared with the background tier.
+from swarm_forage.experiments.tiers import one_step as _tiny
+from swarm_forage.experiments.tiers import readings_named as _readings_named
+from swarm_forage.experiments.tiers import run_one_step as _tiny_set
 from swarm_forage.model.declarations import MAX_SEED
 from swarm_forage.model.drivers import open_set
-from swarm_forage.model.scenario import PARAMETERS, ForagingScenario
+from swarm_forage.model.scenario import ForagingScenario
 
 
 @dataclass(frozen=True)
@@ -155,7 +162,6 @@ def warm_up(
     idle CPU (``experiments.tiers``, started after the compiles here), and with ``say`` a line
     that says so; the kernel runs each once it is in numba's cache.
     """
-    from swarm_forage.experiments import tiers
     from swarm_forage.model.engine import engine_choice, shares_engine
 
     items = list(items)
@@ -207,29 +213,6 @@ def _say(say: bool, text: str, end: str = "\n") -> None:
         print(text, end=end, file=sys.stderr, flush=True)
 
 
-def _tiny(item: str | ForagingScenario) -> ForagingScenario:
-    """A set of one step that runs on the code ``item``'s sets run on: its policy, and its
-    readings R4-R6, which a kernel engine compiles in (``model.setup.READING_PARAMETERS``)."""
-    from swarm_forage.model.setup import READING_PARAMETERS
-
-    if isinstance(item, str):
-        return ForagingScenario(policy=item, runs=1, steps_per_run=1)
-    kept = {name: getattr(item, name) for name in READING_PARAMETERS}
-    return ForagingScenario(policy=item.policy, runs=1, steps_per_run=1, **kept)
-
-
-def _readings_named(tiny: ForagingScenario) -> str:
-    """`` (name=value, ...)`` for ``tiny``'s readings R4-R6 off their defaults, else nothing."""
-    from swarm_forage.model.setup import READING_PARAMETERS
-
-    off = [
-        f"{name}={getattr(tiny, name)}"
-        for name in READING_PARAMETERS
-        if getattr(tiny, name) != PARAMETERS[name].default
-    ]
-    return f" ({', '.join(off)})" if off else ""
-
-
 def _advance(tiny: ForagingScenario, engine: str) -> Any:
     """The compiled ``advance`` that ``engine`` runs ``tiny``'s sets on."""
     from swarm_forage.model.engine import engine as compile_engine
@@ -239,11 +222,6 @@ def _advance(tiny: ForagingScenario, engine: str) -> Any:
     if engine == "kernel":
         return kernel_engine(tiny.policy, readings(tiny)).advance
     return compile_engine(tiny.policy).advance
-
-
-def _tiny_set(tiny: ForagingScenario, engine: str) -> None:
-    for _ in open_set(tiny, 0, engine).chunks():
-        pass
 
 
 def default_workers() -> int:

@@ -9,11 +9,13 @@ for the nine. With ``SWARM_FORAGE_ENGINES=tiered`` (the default) nobody waits fo
 background process (``launch``), on idle CPU only, which compiles them into numba's cache and
 exits; the kernel runs each set on a policy's own engine once the cache holds it, and on the
 shared engine until then (``kernel_engine``). Both give the same results, to the last number
-(``tests/test_equivalence.py``), so which one ran a set changes its speed and nothing else.
+(``tests/test_equivalence.py``, ``tests/test_tiers.py``), so which one ran a set changes its
+speed and nothing else.
 
-The background process outlives the command that started it (so that the cache fills), and
-takes a lock for each engine it compiles, so that two commands started together compile it
-once. What it prints goes to ``tiers.log`` in the cache folder (a line for each engine compiled).
+The background process outlives the command that started it (so that the cache fills). It holds
+the lock of each kind it is to compile from the moment it starts (``launch`` takes them and
+hands them over) until that kind is compiled, so that no two commands compile one kind. What
+it prints goes to ``tiers.log`` in the cache folder (a line for each engine compiled).
 
     python -m swarm_forage.experiments.tiers '[{"policy": "greedy", ...}]'   # what launch runs
 """
@@ -30,9 +32,10 @@ import sys
 import time
 from collections.abc import Iterable, Iterator
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
-from swarm_forage.model.scenario import ForagingScenario
+from swarm_forage.model.drivers import open_set
+from swarm_forage.model.scenario import PARAMETERS, ForagingScenario
 
 try:
     import fcntl
@@ -41,7 +44,39 @@ except ImportError:  # no flock (Windows): two commands started together may com
 
 LOG = "tiers.log"
 NOW = "--now"  # the background process's flag: compile at the usual priority, not on idle CPU
+LOCK = "lock_fd"  # a kind's field in the process's argument: the lock launch took for it
 _HANDED: set[tuple] = set()  # kinds this process has started a background compile of already
+
+
+def one_step(item: str | ForagingScenario) -> ForagingScenario:
+    """A set of one step that runs on the code ``item``'s sets run on (a policy's name: its
+    default scenario): its policy, and its readings R4-R6, which a kernel engine compiles in
+    (``model.setup.READING_PARAMETERS``)."""
+    from swarm_forage.model.setup import READING_PARAMETERS
+
+    if isinstance(item, str):
+        return ForagingScenario(policy=item, runs=1, steps_per_run=1)
+    kept = {name: getattr(item, name) for name in READING_PARAMETERS}
+    return ForagingScenario(policy=item.policy, runs=1, steps_per_run=1, **kept)
+
+
+def readings_named(scenario: ForagingScenario) -> str:
+    """`` (name=value, ...)`` for ``scenario``'s readings R4-R6 off their defaults, else
+    nothing."""
+    from swarm_forage.model.setup import READING_PARAMETERS
+
+    off = [
+        f"{name}={getattr(scenario, name)}"
+        for name in READING_PARAMETERS
+        if getattr(scenario, name) != PARAMETERS[name].default
+    ]
+    return f" ({', '.join(off)})" if off else ""
+
+
+def run_one_step(scenario: ForagingScenario, engine: str) -> None:
+    """Run ``scenario`` (a ``one_step``) on ``engine``: compiled, or loaded from numba's cache."""
+    for _ in open_set(scenario, 0, engine).chunks():
+        pass
 
 
 def pending(items: Iterable[str | ForagingScenario]) -> list[ForagingScenario]:
@@ -49,7 +84,6 @@ def pending(items: Iterable[str | ForagingScenario]) -> list[ForagingScenario]:
     would compile: one set of one step for each paper policy and set of readings among them
     whose engine numba's cache does not hold yet, nor another process is compiling now. None
     unless ``SWARM_FORAGE_ENGINES`` is ``tiered``."""
-    from swarm_forage.experiments.protocol import _tiny
     from swarm_forage.model.engine import engine_choice, own_kernel_engine, shares_engine
     from swarm_forage.model.jit import on_disk
     from swarm_forage.model.setup import readings
@@ -58,15 +92,17 @@ def pending(items: Iterable[str | ForagingScenario]) -> list[ForagingScenario]:
         return []
     kinds: dict[tuple, ForagingScenario] = {}
     for item in items:
-        tiny = _tiny(item)
+        tiny = one_step(item)
         if shares_engine(tiny.policy):  # the paper's nine: a policy of your own has one engine
             kinds.setdefault(_kind(tiny), tiny)
     todo = []
     for kind, tiny in kinds.items():
         if on_disk(own_kernel_engine(tiny.policy, readings(tiny)).advance) is False:
-            with _turn(kind) as mine:
-                if mine:
-                    todo.append(tiny)
+            if fcntl is None:
+                todo.append(tiny)
+            elif (held := _hold(kind)) is not None:  # nobody compiles it now
+                held.close()
+                todo.append(tiny)
     return todo
 
 
@@ -78,11 +114,22 @@ def launch(items: Iterable[str | ForagingScenario], idle: bool = True) -> list[F
     nothing is compiled in the background and the kernel keeps running on the shared engine."""
     from swarm_forage.model.jit import lock_dir
 
-    todo = [t for t in pending(items) if _kind(t) not in _HANDED]
+    # Each kind's lock is taken here and handed to the process (its open file, inherited), so
+    # that from now until the process has compiled that kind no other command starts it again.
+    todo, locks = [], []
+    for tiny in pending(items):
+        if _kind(tiny) in _HANDED:
+            continue
+        held = _hold(_kind(tiny))
+        if held is not None or fcntl is None:
+            todo.append(tiny)
+            locks.append(held)
     if not todo:
         return []
-    _HANDED.update(_kind(t) for t in todo)
-    kinds = [kind_fields(t) for t in todo]
+    kinds = [
+        {**kind_fields(t), **({LOCK: lock.fileno()} if lock else {})}
+        for t, lock in zip(todo, locks, strict=True)
+    ]
     try:
         folder = lock_dir()
         folder.mkdir(parents=True, exist_ok=True)
@@ -92,12 +139,18 @@ def launch(items: Iterable[str | ForagingScenario], idle: bool = True) -> list[F
                 stdin=subprocess.DEVNULL,
                 stdout=log,
                 stderr=subprocess.STDOUT,
+                pass_fds=[lock.fileno() for lock in locks if lock],
                 # a process group of its own, so that Ctrl-C here does not reach it; not a
                 # session, which Linux's autogroups would give a CPU share of its own
                 process_group=0,
             )
     except OSError:
         return []
+    finally:
+        for lock in locks:
+            if lock:
+                lock.close()  # the process's copy holds it now
+    _HANDED.update(_kind(t) for t in todo)
     return todo
 
 
@@ -105,19 +158,20 @@ def compile_kinds(kinds: list[dict[str, Any]]) -> Iterator[str]:
     """Compile the own kernel engine of each kind (a policy and its readings R4-R6) that numba's
     cache does not hold, one at a time, each under its lock (a kind another process holds is
     left to it); yield a line for the log as each is compiled."""
-    from swarm_forage.experiments.protocol import _readings_named, _tiny_set
     from swarm_forage.model.engine import own_kernel_engine
     from swarm_forage.model.jit import on_disk
     from swarm_forage.model.setup import readings
 
     for fields in kinds:
+        fields = dict(fields)
+        handed = fields.pop(LOCK, None)  # the lock launch took for it, inherited
         tiny = ForagingScenario(runs=1, steps_per_run=1, **fields)
-        with _turn(_kind(tiny)) as mine:
+        with _turn(_kind(tiny), handed) as mine:
             if not mine or on_disk(own_kernel_engine(tiny.policy, readings(tiny)).advance):
                 continue
             with _engines("per-policy"):  # the kernel's set on the policy's own engine
-                _tiny_set(tiny, "kernel")
-            yield f"compiled the kernel code of policy {tiny.policy}{_readings_named(tiny)}"
+                run_one_step(tiny, "kernel")
+            yield f"compiled the kernel code of policy {tiny.policy}{readings_named(tiny)}"
 
 
 @contextlib.contextmanager
@@ -146,33 +200,49 @@ def _kind(tiny: ForagingScenario) -> tuple:
     return tuple(kind_fields(tiny).values())
 
 
-@contextlib.contextmanager
-def _turn(kind: tuple) -> Iterator[bool]:
-    """Hold the lock of ``kind``'s own engine for this rulebook while the block runs: True, or
-    False when another process holds it (or where nothing can be locked but in this process)."""
+def _hold(kind: tuple) -> IO[str] | None:
+    """The lock of ``kind``'s own engine for this rulebook, taken: its open file (closing it,
+    and every copy a process inherited, lets go), or None when another holds it or nothing can
+    be locked (a cache folder that cannot be written; no flock, where it is always None)."""
     from swarm_forage.model.jit import SOURCE_DIGEST, lock_dir
 
     if fcntl is None:
-        yield True
-        return
+        return None
     name = hashlib.sha1(repr(kind).encode()).hexdigest()[:12]
     path = Path(lock_dir()) / f"tier-{SOURCE_DIGEST}-{name}.lock"
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         handle = open(path, "a")  # noqa: SIM115 (held open for the lock's lifetime)
     except OSError:
-        yield False  # a cache that cannot be written cannot be filled in the background
-        return
-    with handle:
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            yield False
-            return
+        return None
+    try:
+        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        handle.close()
+        return None
+    return handle
+
+
+@contextlib.contextmanager
+def _turn(kind: tuple, handed: int | None = None) -> Iterator[bool]:
+    """Hold the lock of ``kind``'s own engine while the block runs: True, or False when another
+    process holds it. ``handed``: the lock's file descriptor, inherited from ``launch``, held
+    already and closed at the end. Where nothing can be locked (no flock), always True."""
+    if handed is not None:
         try:
             yield True
         finally:
-            fcntl.flock(handle, fcntl.LOCK_UN)
+            os.close(handed)
+        return
+    if fcntl is None:
+        yield True
+        return
+    held = _hold(kind)
+    if held is None:
+        yield False
+        return
+    with held:
+        yield True
 
 
 def _idle() -> None:

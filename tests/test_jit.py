@@ -9,6 +9,7 @@ import textwrap
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
 from numba.np import arrayobj
 
 from swarm_forage.agents.policies import register, unregister
@@ -113,12 +114,26 @@ BOUNDS_CHECKED = textwrap.dedent(
 )
 
 
-def test_the_rulebook_never_indexes_from_the_end(tmp_path: Path) -> None:
+@pytest.mark.parametrize(
+    "engines",
+    [
+        # the shared engine, which a first use runs
+        "shared",
+        # the policies' own kernel engines (the kernel's once warm, SWARM_FORAGE_ENGINES=tiered):
+        # the same rules bound otherwise, at a compile for each policy and set of readings
+        pytest.param(
+            "per-policy",
+            marks=pytest.mark.skipif(
+                settings.get_current_profile_name() != "long",
+                reason="the long profile's (some 30 compiles of about 5 s)",
+            ),
+        ),
+    ],
+)
+def test_the_rulebook_never_indexes_from_the_end(tmp_path: Path, engines: str) -> None:
     env = {
         **os.environ,
-        # the shared engine, which the drivers run by default (the per-policy engines bind
-        # the same rules)
-        "SWARM_FORAGE_ENGINES": "shared",
+        "SWARM_FORAGE_ENGINES": engines,
         "NUMBA_BOUNDSCHECK": "1",
         "NUMBA_CACHE_DIR": str(tmp_path / "cache"),
         "PYTHONPATH": str(ROOT),

@@ -122,6 +122,8 @@ def fresh(wheel: Path, tmp_path_factory: pytest.TempPathFactory) -> Iterator[Ins
     finally:
         for folder in folders:
             folder.chmod(0o755)
+        # the background compiles its commands started (experiments/tiers.py) end with it
+        subprocess.run(["pkill", "-f", f"{venv}/bin/python -m swarm_forage.experiments.tiers"])
 
 
 def installed_package(venv: Path) -> Path:
@@ -227,7 +229,10 @@ def test_a_first_use_says_it_compiles_before_the_progress_bar_and_a_second_does_
     said = "compiling the kernel code of the paper's nine policies, first use only ..."
     assert said in fresh.first.stderr
     assert fresh.first.stderr.index(said) < fresh.first.stderr.index("greedy set")
-    assert "compiling" not in fresh.again.stderr  # cached now
+    # then the second tier, greedy's own kernel engine, handed to a background process
+    later = "compiling the faster kernel code of greedy in the background on idle CPU"
+    assert fresh.first.stderr.index(said) < fresh.first.stderr.index(later)
+    assert "compiling" not in fresh.again.stderr  # cached now, or being compiled (its lock)
 
 
 def test_a_fresh_install_works_from_an_empty_folder(fresh: Install) -> None:

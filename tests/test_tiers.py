@@ -36,6 +36,14 @@ def kinds(scenarios: list[ForagingScenario]) -> list[tuple]:
     return [tiers._kind(s) for s in scenarios]
 
 
+def unlocked(kind: tuple) -> bool:
+    """Could a process take ``kind``'s lock now (no other holds it)?"""
+    held = tiers._hold(kind)
+    if held is not None:
+        held.close()
+    return held is not None
+
+
 def cached_when(monkeypatch, held: set) -> None:
     """numba's cache holds exactly the advance dispatchers in ``held`` (no file is read)."""
     answer = lambda dispatcher: dispatcher in held  # noqa: E731
@@ -70,8 +78,14 @@ def test_warm_up_compiles_the_shared_engine_then_hands_the_own_engines_to_the_ba
     started after the shared compile, at idle priority, in a process group of its own, asked to
     compile each kind once; a kind already handed over or cached is not asked again, and the
     Mesa model's warm-up and the ``shared`` choice start nothing."""
-    started, compiles = [], []
-    monkeypatch.setattr(tiers.subprocess, "Popen", lambda argv, **how: started.append((argv, how)))
+    started, compiles, locked = [], [], []
+
+    def start(argv, **how):  # the process is not started; what launch holds meanwhile is seen
+        started.append((argv, how))
+        handed = json.loads(argv[3])
+        locked.extend(unlocked(tuple(v for f, v in k.items() if f != tiers.LOCK)) for k in handed)
+
+    monkeypatch.setattr(tiers.subprocess, "Popen", start)
     monkeypatch.setattr(protocol, "compiled", lambda item, engine="kernel": False)
     monkeypatch.setattr(protocol, "_tiny_set", lambda tiny, engine: compiles.append(engine))
     cached_when(monkeypatch, set())
@@ -88,6 +102,10 @@ def test_warm_up_compiles_the_shared_engine_then_hands_the_own_engines_to_the_ba
         ("rmax", "all"),
     ]
     assert how["process_group"] == 0 and how["stdin"] == tiers.subprocess.DEVNULL
+    # each kind's lock, taken for the process and handed to it (let go of here afterwards)
+    assert how["pass_fds"] == [k[tiers.LOCK] for k in kinds] and len(set(how["pass_fds"])) == 3
+    assert locked == [False, False, False]
+    assert all(unlocked(tiers._kind(protocol._tiny(s))) for s in ("greedy", free, "rmax"))
     lines = capsys.readouterr().err.splitlines()
     assert lines[0].startswith("compiling the kernel code of the paper's nine policies")
     assert lines[1].startswith(
@@ -109,7 +127,7 @@ def test_a_kind_another_process_is_compiling_is_left_to_it(tiered, monkeypatch):
     """The lock of a kind's own engine: held elsewhere (here, another open file of this
     process), that kind is neither handed to a background process nor compiled by one."""
     compiles = []
-    monkeypatch.setattr(protocol, "_tiny_set", lambda tiny, engine: compiles.append(tiny.policy))
+    monkeypatch.setattr(tiers, "run_one_step", lambda tiny, engine: compiles.append(tiny.policy))
     cached_when(monkeypatch, set())
     mine = ForagingScenario(policy="adaptive-pursuit", runs=1, steps_per_run=1, **FREE)
     fields = tiers.kind_fields(mine)
@@ -129,8 +147,9 @@ def test_the_background_process_fills_the_cache_and_the_kernel_then_runs_the_own
     tiered,
 ):
     """For real: the own engine's cache entry removed, ``launch`` starts the process (at the
-    usual priority: the suite keeps both CPUs busy), which compiles it into numba's cache and
-    logs it; the kernel then runs it, and the set is the shared engine's to the last number."""
+    usual priority: the suite keeps both CPUs busy), which holds the kind's lock from the
+    start (so no other command starts it again), compiles it into numba's cache, logs it and
+    lets go; the kernel then runs it, and the set is the shared engine's to the last number."""
     scenario = ForagingScenario(policy="epsilon-greedy", runs=2, steps_per_run=800, **FREE)
     own = own_kernel_engine("epsilon-greedy", readings(scenario))
     Path(own.advance._cache._cache_file._index_path).unlink(missing_ok=True)
@@ -138,13 +157,13 @@ def test_the_background_process_fills_the_cache_and_the_kernel_then_runs_the_own
     assert kernel_engine("epsilon-greedy", readings(scenario)) is engine("epsilon-greedy")
     shared = simulate_set(scenario, 5, trace_every=7, events=True)
     assert kinds(tiers.launch([scenario], idle=False)) == kinds([scenario])
+    kind = tiers._kind(protocol._tiny(scenario))
+    assert not unlocked(kind) and tiers.pending([scenario]) == []  # its lock is the process's
     deadline = time.monotonic() + 600
-    while not jit.on_disk(own.advance) and time.monotonic() < deadline:
+    while not (jit.on_disk(own.advance) and unlocked(kind)) and time.monotonic() < deadline:
         time.sleep(0.5)
     log = (jit.lock_dir() / tiers.LOG).read_text()
-    assert jit.on_disk(own.advance), log
-    with tiers._turn(tiers._kind(protocol._tiny(scenario))) as free:
-        assert free  # the process let go of the lock (and has ended or is ending)
+    assert jit.on_disk(own.advance) and unlocked(kind), log
     assert "compiled the kernel code of policy epsilon-greedy (available_actions=free)" in log
     assert kernel_engine("epsilon-greedy", readings(scenario)) is own
     ran = simulate_set(scenario, 5, trace_every=7, events=True)
