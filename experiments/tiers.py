@@ -43,6 +43,7 @@ except ImportError:  # no flock (Windows): two commands started together may com
     fcntl = None  # type: ignore[assignment]
 
 LOG = "tiers.log"
+LOG_BYTES = 1_000_000  # the log's size at which the next background process starts it afresh
 NOW = "--now"  # the background process's flag: compile at the usual priority, not on idle CPU
 LOCK = "lock_fd"  # a kind's field in the process's argument: the lock launch took for it
 _HANDED: set[tuple] = set()  # kinds this process has started a background compile of already
@@ -133,7 +134,10 @@ def launch(items: Iterable[str | ForagingScenario], idle: bool = True) -> list[F
     try:
         folder = lock_dir()
         folder.mkdir(parents=True, exist_ok=True)
-        with open(folder / LOG, "a") as log:
+        log_file = folder / LOG
+        # a line an engine, and a traceback where a compile failed: started afresh past a MB
+        keep = not log_file.exists() or log_file.stat().st_size < LOG_BYTES
+        with open(log_file, "a" if keep else "w") as log:
             subprocess.Popen(
                 [sys.executable, "-m", __name__, json.dumps(kinds), *([] if idle else [NOW])],
                 stdin=subprocess.DEVNULL,

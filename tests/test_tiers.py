@@ -123,6 +123,23 @@ def test_warm_up_compiles_the_shared_engine_then_hands_the_own_engines_to_the_ba
     assert len(started) == 2
 
 
+def test_the_log_is_appended_to_and_started_afresh_past_its_size(tiered, monkeypatch, tmp_path):
+    """Each background process appends to ``tiers.log`` in the cache folder (here a folder of
+    the test's own), and the first one after it has grown past ``LOG_BYTES`` starts it anew."""
+    logs = []
+    monkeypatch.setattr(jit, "lock_dir", lambda: tmp_path)
+    monkeypatch.setattr(tiers.subprocess, "Popen", lambda argv, **how: logs.append(how["stdout"]))
+    cached_when(monkeypatch, set())
+    log = tmp_path / tiers.LOG
+    log.write_text("2026-12-24 compiled the kernel code of policy greedy\n")
+    tiers.launch(["greedy"])
+    assert logs[-1].name == str(log) and log.read_text().endswith("policy greedy\n")
+    log.write_text("x" * tiers.LOG_BYTES)
+    tiers.launch(["rmax"])
+    assert logs[-1].name == str(log) and log.read_text() == ""
+    assert any(tmp_path.glob("tier-*.lock"))  # the locks are taken there too
+
+
 def test_a_kind_another_process_is_compiling_is_left_to_it(tiered, monkeypatch):
     """The lock of a kind's own engine: held elsewhere (here, another open file of this
     process), that kind is neither handed to a background process nor compiled by one."""
