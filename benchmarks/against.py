@@ -12,7 +12,11 @@ caches warm by then) and each tree's is the median of its workers' bests. Both t
 run on one CPU (``--cpu``, where the OS can pin them): on this virtual machine one vCPU can
 run a third slower than the other for a while (the host's other tenants), and an unpinned
 worker that stays on the slow one would count that against its tree. The two trees must
-give the same runs, or the comparison means nothing. A benchmark, not a test.
+give the same runs, or the comparison means nothing. In a tree with a second tier
+(``SWARM_FORAGE_ENGINES=tiered``, ``experiments/tiers.py``) its worker then compiles the
+policies' own kernel engines, which ``forage`` compiles in the background, and times them,
+so that the kernel's speeds are those of the engines it runs once warm (each kernel table
+names them). A benchmark, not a test.
 """
 
 from __future__ import annotations

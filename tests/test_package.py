@@ -5,6 +5,7 @@ cannot shadow."""
 
 from __future__ import annotations
 
+import contextlib
 import fnmatch
 import os
 import shutil
@@ -123,7 +124,8 @@ def fresh(wheel: Path, tmp_path_factory: pytest.TempPathFactory) -> Iterator[Ins
         for folder in folders:
             folder.chmod(0o755)
         # the background compiles its commands started (experiments/tiers.py) end with it
-        subprocess.run(["pkill", "-f", f"{venv}/bin/python -m swarm_forage.experiments.tiers"])
+        with contextlib.suppress(FileNotFoundError):  # no pkill: they end on their own
+            subprocess.run(["pkill", "-f", f"{venv}/bin/python -m swarm_forage.experiments.tiers"])
 
 
 def installed_package(venv: Path) -> Path:
