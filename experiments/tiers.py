@@ -52,13 +52,9 @@ _HANDED: set[tuple] = set()  # kinds this process has started a background compi
 def one_step(item: str | ForagingScenario) -> ForagingScenario:
     """A set of one step that runs on the code ``item``'s sets run on (a policy's name: its
     default scenario): its policy, and its readings R4-R6, which a kernel engine compiles in
-    (``model.setup.READING_PARAMETERS``)."""
-    from swarm_forage.model.setup import READING_PARAMETERS
-
-    if isinstance(item, str):
-        return ForagingScenario(policy=item, runs=1, steps_per_run=1)
-    kept = {name: getattr(item, name) for name in READING_PARAMETERS}
-    return ForagingScenario(policy=item.policy, runs=1, steps_per_run=1, **kept)
+    (``kind_fields``)."""
+    scenario = ForagingScenario(policy=item) if isinstance(item, str) else item
+    return ForagingScenario(runs=1, steps_per_run=1, **kind_fields(scenario))
 
 
 def readings_named(scenario: ForagingScenario) -> str:
@@ -85,26 +81,10 @@ def pending(items: Iterable[str | ForagingScenario]) -> list[ForagingScenario]:
     would compile: one set of one step for each paper policy and set of readings among them
     whose engine numba's cache does not hold yet, nor another process is compiling now. None
     unless ``SWARM_FORAGE_ENGINES`` is ``tiered``."""
-    from swarm_forage.model.engine import engine_choice, own_kernel_engine, shares_engine
-    from swarm_forage.model.jit import on_disk
-    from swarm_forage.model.setup import readings
-
-    if engine_choice() != "tiered":
-        return []
-    kinds: dict[tuple, ForagingScenario] = {}
-    for item in items:
-        tiny = one_step(item)
-        if shares_engine(tiny.policy):  # the paper's nine: a policy of your own has one engine
-            kinds.setdefault(_kind(tiny), tiny)
-    todo = []
-    for kind, tiny in kinds.items():
-        if on_disk(own_kernel_engine(tiny.policy, readings(tiny)).advance) is False:
-            if fcntl is None:
-                todo.append(tiny)
-            elif (held := _hold(kind)) is not None:  # nobody compiles it now
-                held.close()
-                todo.append(tiny)
-    return todo
+    claimed = _claim(items)
+    for _, lock in claimed:
+        lock.close()
+    return [tiny for tiny, _ in claimed]
 
 
 def launch(items: Iterable[str | ForagingScenario], idle: bool = True) -> list[ForagingScenario]:
@@ -117,23 +97,17 @@ def launch(items: Iterable[str | ForagingScenario], idle: bool = True) -> list[F
 
     # Each kind's lock is taken here and handed to the process (its open file, inherited), so
     # that from now until the process has compiled that kind no other command starts it again.
-    todo, locks = [], []
-    for tiny in pending(items):
-        if _kind(tiny) in _HANDED:
-            continue
-        held = _hold(_kind(tiny))
-        if held is not None or fcntl is None:
-            todo.append(tiny)
-            locks.append(held)
-    if not todo:
+    claimed = []
+    for tiny, lock in _claim(items):
+        if _kind(tiny) in _HANDED:  # started from here already, and not yet in the cache
+            lock.close()
+        else:
+            claimed.append((tiny, lock))
+    if not claimed:
         return []
-    kinds = [
-        {**kind_fields(t), **({LOCK: lock.fileno()} if lock else {})}
-        for t, lock in zip(todo, locks, strict=True)
-    ]
+    kinds = [{**kind_fields(tiny), LOCK: lock.fileno()} for tiny, lock in claimed]
     try:
         folder = lock_dir()
-        folder.mkdir(parents=True, exist_ok=True)
         log_file = folder / LOG
         # a line an engine, and a traceback where a compile failed: started afresh past a MB
         keep = not log_file.exists() or log_file.stat().st_size < LOG_BYTES
@@ -143,7 +117,7 @@ def launch(items: Iterable[str | ForagingScenario], idle: bool = True) -> list[F
                 stdin=subprocess.DEVNULL,
                 stdout=log,
                 stderr=subprocess.STDOUT,
-                pass_fds=[lock.fileno() for lock in locks if lock],
+                pass_fds=[lock.fileno() for _, lock in claimed],
                 # a process group of its own, so that Ctrl-C here does not reach it; not a
                 # session, which Linux's autogroups would give a CPU share of its own
                 process_group=0,
@@ -151,11 +125,32 @@ def launch(items: Iterable[str | ForagingScenario], idle: bool = True) -> list[F
     except OSError:
         return []
     finally:
-        for lock in locks:
-            if lock:
-                lock.close()  # the process's copy holds it now
-    _HANDED.update(_kind(t) for t in todo)
-    return todo
+        for _, lock in claimed:
+            lock.close()  # the process's copy holds it now
+    _HANDED.update(_kind(tiny) for tiny, _ in claimed)
+    return [tiny for tiny, _ in claimed]
+
+
+def _claim(items: Iterable[str | ForagingScenario]) -> list[tuple[ForagingScenario, IO[str]]]:
+    """The ``pending`` items (one set of one step a kind), each with its lock, taken."""
+    from swarm_forage.model.engine import engine_choice, own_kernel_engine, shares_engine
+    from swarm_forage.model.jit import on_disk
+    from swarm_forage.model.setup import readings
+
+    if engine_choice() != "tiered":
+        return []
+    kinds: dict[tuple, ForagingScenario] = {}
+    for item in items:
+        tiny = one_step(item)
+        if shares_engine(tiny.policy):  # the paper's nine: a policy of your own has one engine
+            kinds.setdefault(_kind(tiny), tiny)
+    claimed = []
+    for kind, tiny in kinds.items():
+        if on_disk(own_kernel_engine(tiny.policy, readings(tiny)).advance) is False:
+            lock = _hold(kind)
+            if lock is not None:  # nobody compiles it now
+                claimed.append((tiny, lock))
+    return claimed
 
 
 def compile_kinds(kinds: list[dict[str, Any]]) -> Iterator[str]:
@@ -169,7 +164,7 @@ def compile_kinds(kinds: list[dict[str, Any]]) -> Iterator[str]:
     for fields in kinds:
         fields = dict(fields)
         handed = fields.pop(LOCK, None)  # the lock launch took for it, inherited
-        tiny = ForagingScenario(runs=1, steps_per_run=1, **fields)
+        tiny = one_step(ForagingScenario(**fields))
         with _turn(_kind(tiny), handed) as mine:
             if not mine or on_disk(own_kernel_engine(tiny.policy, readings(tiny)).advance):
                 continue
@@ -206,12 +201,10 @@ def _kind(tiny: ForagingScenario) -> tuple:
 
 def _hold(kind: tuple) -> IO[str] | None:
     """The lock of ``kind``'s own engine for this rulebook, taken: its open file (closing it,
-    and every copy a process inherited, lets go), or None when another holds it or nothing can
-    be locked (a cache folder that cannot be written; no flock, where it is always None)."""
+    and every copy a process inherited, lets go), or None when another process holds it or
+    the cache folder cannot be written. Without flock (Windows) the file is opened, unlocked."""
     from swarm_forage.model.jit import SOURCE_DIGEST, lock_dir
 
-    if fcntl is None:
-        return None
     name = hashlib.sha1(repr(kind).encode()).hexdigest()[:12]
     path = Path(lock_dir()) / f"tier-{SOURCE_DIGEST}-{name}.lock"
     try:
@@ -220,7 +213,8 @@ def _hold(kind: tuple) -> IO[str] | None:
     except OSError:
         return None
     try:
-        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        if fcntl is not None:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except OSError:
         handle.close()
         return None
@@ -231,17 +225,8 @@ def _hold(kind: tuple) -> IO[str] | None:
 def _turn(kind: tuple, handed: int | None = None) -> Iterator[bool]:
     """Hold the lock of ``kind``'s own engine while the block runs: True, or False when another
     process holds it. ``handed``: the lock's file descriptor, inherited from ``launch``, held
-    already and closed at the end. Where nothing can be locked (no flock), always True."""
-    if handed is not None:
-        try:
-            yield True
-        finally:
-            os.close(handed)
-        return
-    if fcntl is None:
-        yield True
-        return
-    held = _hold(kind)
+    already and closed at the end."""
+    held = open(handed, "a", closefd=True) if handed is not None else _hold(kind)  # noqa: SIM115
     if held is None:
         yield False
         return

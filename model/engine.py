@@ -455,13 +455,12 @@ def kernel_engine(policy: type[Policy] | str, readings: Readings) -> Engine:
     the policy's own where numba's cache holds it already (it is not compiled here: see
     ``experiments.tiers``), else ``engine(policy)``.
     """
-    choice = engine_choice()
-    if choice == "shared" or (choice == "tiered" and get_policy(policy) not in _PAPER):
+    if engine_choice() == "per-policy":
+        return own_kernel_engine(policy, readings)
+    if engine_choice() == "shared" or not shares_engine(policy):
         return engine(policy)
     own = own_kernel_engine(policy, readings)
-    if choice == "per-policy" or on_disk(own.advance):
-        return own
-    return engine(policy)
+    return own if on_disk(own.advance) else engine(policy)
 
 
 def own_kernel_engine(policy: type[Policy] | str, readings: Readings) -> Engine:
